@@ -1,0 +1,259 @@
+"""Validation of configuration tables against the parameter dataclasses.
+
+The dataclasses are the schema: field types (float, int, bool, str, tuples of them, nested
+dataclasses, tuples of dataclasses), and the metadata written by :func:`ftcanalysis.params.param`
+(bounds, choices, length, required, TOML key). Problems are collected, not raised one at a time,
+as ``(key, message)`` pairs; callers prefix the file name.
+"""
+
+import dataclasses
+import difflib
+import math
+import re
+import typing
+
+__all__ = ["ConfigError", "check", "build", "to_dict", "merge", "parse_key", "set_key",
+           "get_key", "format_value"]
+
+
+class ConfigError(Exception):
+    """Invalid user input; ``problems`` holds one line per problem (``source: key: message``)."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+def _key(f):
+    return f.metadata.get("key", f.name)
+
+
+def format_value(v):
+    """Short printable form of a user value for error messages."""
+    text = repr(v) if not isinstance(v, bool) else str(v).lower()
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _suggest(word, options):
+    close = difflib.get_close_matches(str(word), list(options), n=1, cutoff=0.5)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _join(where, key):
+    return f"{where}.{key}" if where else str(key)
+
+
+def check(cls, data, where="", require=False):
+    """Problems of a (partial) table ``data`` for dataclass ``cls``.
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass.
+    data : object
+        The parsed TOML table.
+    where : str
+        Key path of ``data`` (for messages).
+    require : bool
+        Whether fields marked ``required`` must be present.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(key path, message)`` pairs.
+    """
+    if not isinstance(data, dict):
+        return [(where, f"must be a table (got {format_value(data)})")]
+    hints = typing.get_type_hints(cls)
+    by_key = {_key(f): f for f in dataclasses.fields(cls)}
+    problems = []
+    for key, value in data.items():
+        path = _join(where, key)
+        if key not in by_key:
+            problems.append((path, "unknown key" + _suggest(key, by_key)))
+            continue
+        f = by_key[key]
+        problems += _check_value(hints[f.name], f.metadata, value, path)
+    if require:
+        for key, f in by_key.items():
+            if f.metadata.get("required") and key not in data:
+                problems.append((_join(where, key), "missing required key"))
+    return problems
+
+
+def _check_value(tp, meta, value, path):
+    if dataclasses.is_dataclass(tp):
+        return check(tp, value, path)
+    if typing.get_origin(tp) is tuple:
+        elem = typing.get_args(tp)[0]
+        if not isinstance(value, list):
+            return [(path, f"must be an array (got {format_value(value)})")]
+        if dataclasses.is_dataclass(elem):
+            problems = []
+            for i, item in enumerate(value):
+                problems += check(elem, item, f"{path}[{i}]", require=True)
+            return problems
+        length = meta.get("length")
+        if length is not None and len(value) != length:
+            return [(path, f"must have {length} elements (got {len(value)})")]
+        problems = []
+        for i, item in enumerate(value):
+            problems += _check_scalar(elem, meta, item, f"{path}[{i}]")
+        return problems
+    return _check_scalar(tp, meta, value, path)
+
+
+def _check_scalar(tp, meta, value, path):
+    got = f"(got {format_value(value)})"
+    if tp is bool:
+        return [] if isinstance(value, bool) else [(path, f"must be true or false {got}")]
+    if tp is str:
+        if not isinstance(value, str):
+            return [(path, f"must be a string {got}")]
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            return [(path, f"must be one of {', '.join(choices)} {got}"
+                     + _suggest(value, choices))]
+        return []
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return [(path, f"must be an integer {got}")]
+    elif isinstance(value, bool) or not isinstance(value, (int, float)):
+        return [(path, f"must be a number {got}")]
+    elif not math.isfinite(value):
+        return [(path, f"must be a finite number {got}")]
+    return [(path, msg + " " + got) for msg in _bound_problems(meta, value)]
+
+
+def _bound_problems(meta, v):
+    lo = ("ge", meta["ge"]) if "ge" in meta else ("gt", meta["gt"]) if "gt" in meta else None
+    hi = ("le", meta["le"]) if "le" in meta else ("lt", meta["lt"]) if "lt" in meta else None
+    ok_lo = lo is None or (v >= lo[1] if lo[0] == "ge" else v > lo[1])
+    ok_hi = hi is None or (v <= hi[1] if hi[0] == "le" else v < hi[1])
+    if ok_lo and ok_hi:
+        return []
+    if lo and hi:
+        left = "[" if lo[0] == "ge" else "("
+        right = "]" if hi[0] == "le" else ")"
+        return [f"must be within {left}{lo[1]:g}, {hi[1]:g}{right}"]
+    kind, bound = lo or hi
+    sym = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<"}[kind]
+    return [f"must be {sym} {bound:g}"]
+
+
+def build(cls, data):
+    """Instance of ``cls`` from a table that :func:`check` accepted (missing keys: defaults)."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        key = _key(f)
+        if key not in data:
+            continue
+        kwargs[f.name] = _build_value(hints[f.name], data[key])
+    return cls(**kwargs)
+
+
+def _build_value(tp, value):
+    if dataclasses.is_dataclass(tp):
+        return build(tp, value)
+    if typing.get_origin(tp) is tuple:
+        elem = typing.get_args(tp)[0]
+        return tuple(_build_value(elem, v) for v in value)
+    if tp is float:
+        return float(value)
+    return value
+
+
+def to_dict(obj):
+    """Nested TOML-shaped dict of a dataclass instance (tuples become lists)."""
+    if dataclasses.is_dataclass(obj):
+        return {_key(f): to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def merge(base, over):
+    """``base`` updated by ``over``: tables merge key by key, everything else is replaced."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_\-]*)((?:\[\d+\])*)$")
+
+
+def parse_key(text):
+    """``"faults.rho[1]"`` -> ``["faults", "rho", 1]``; raises ``ValueError`` on bad syntax."""
+    tokens = []
+    for part in text.split("."):
+        m = _SEGMENT.match(part)
+        if not m:
+            raise ValueError(f"not a key path (got {format_value(text)})")
+        tokens.append(m.group(1))
+        tokens.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return tokens
+
+
+def _walk(data, tokens, create):
+    node = data
+    for i, tok in enumerate(tokens[:-1]):
+        where = _path_text(tokens[:i + 1])
+        if isinstance(tok, int):
+            if not isinstance(node, list):
+                raise KeyError(f"{_path_text(tokens[:i])} is not an array")
+            if tok >= len(node):
+                raise KeyError(f"{where}: index out of range (length {len(node)})")
+            node = node[tok]
+        else:
+            if not isinstance(node, dict):
+                raise KeyError(f"{_path_text(tokens[:i])} is not a table")
+            if tok not in node:
+                if not create:
+                    raise KeyError(f"{where}: no such key")
+                node[tok] = {}
+            node = node[tok]
+    return node
+
+
+def _path_text(tokens):
+    text = ""
+    for tok in tokens:
+        text += f"[{tok}]" if isinstance(tok, int) else (("." if text else "") + tok)
+    return text
+
+
+def set_key(data, tokens, value):
+    """Set ``value`` at a parsed key path in nested dicts and lists (in place).
+
+    Raises ``KeyError`` with a message when the path does not fit the data.
+    """
+    node = _walk(data, tokens, create=True)
+    last = tokens[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list):
+            raise KeyError(f"{_path_text(tokens[:-1])} is not an array")
+        if last >= len(node):
+            raise KeyError(f"{_path_text(tokens)}: index out of range (length {len(node)})")
+        node[last] = value
+    else:
+        if not isinstance(node, dict):
+            raise KeyError(f"{_path_text(tokens[:-1])} is not a table")
+        node[last] = value
+
+
+def get_key(data, tokens):
+    """Value at a parsed key path (``KeyError`` when absent)."""
+    node = _walk(data, tokens, create=False)
+    last = tokens[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise KeyError(_path_text(tokens))
+        return node[last]
+    if not isinstance(node, dict) or last not in node:
+        raise KeyError(_path_text(tokens))
+    return node[last]

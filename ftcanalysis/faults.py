@@ -1,0 +1,59 @@
+"""Actuator faults ``u_i = rho_i U_i + alpha_i f_i`` with an onset time (layer L2).
+
+``U`` is what the controller commands, ``u`` what the rotors deliver: ``rho_i`` in [0, 1] is the
+remaining effectiveness, ``f_i`` the bias (N for thrust, N*m for the moments, or channel
+accelerations when ``bias_units = "acceleration"``) and ``alpha_i`` (``active``) switches the bias
+on. Before ``onset`` the actuators are healthy.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._jit import njit
+from .params import VehicleParams, param
+
+__all__ = ["FaultSpec", "apply_fault", "N_FAULT_PARAMS"]
+
+_INPUTS = 4
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """Fault of the four actuators (thrust, roll, pitch and yaw moments)."""
+
+    rho: tuple[float, ...] = param((1.0, 1.0, 1.0, 1.0), "", "effectiveness of u1..u4",
+                                   length=4, ge=0, le=1)
+    bias: tuple[float, ...] = param((0.0, 0.0, 0.0, 0.0), "N, N*m, N*m, N*m", "bias f1..f4",
+                                    length=4)
+    active: tuple[bool, ...] = param((True, True, True, True), "", "alpha1..alpha4", length=4)
+    onset: float = param(0.0, "s", "time at which the fault starts", ge=0)
+    bias_units: str = param("input", "", "'input': N and N*m; 'acceleration': m/s^2, rad/s^2",
+                            choices=("input", "acceleration"))
+
+    def bias_input(self, vehicle: VehicleParams):
+        """The bias in input units (N, N*m): acceleration biases times mass or inertia."""
+        bias = np.asarray(self.bias, dtype=np.float64)
+        if self.bias_units == "acceleration":
+            bias = bias * np.array([vehicle.mass, vehicle.Ix, vehicle.Iy, vehicle.Iz])
+        return bias
+
+    def pack(self, vehicle: VehicleParams):
+        """``[rho(4), alpha*f in input units(4), onset]`` for the kernels."""
+        active = np.asarray(self.active, dtype=np.float64)
+        return np.concatenate([np.asarray(self.rho, dtype=np.float64),
+                               active * self.bias_input(vehicle), [self.onset]])
+
+
+N_FAULT_PARAMS = 2 * _INPUTS + 1
+
+
+@njit
+def apply_fault(t, U, fp, u):
+    """Applied inputs ``u`` (shape (4,)) from commanded ``U`` at time ``t`` (s)."""
+    if t >= fp[8]:
+        for i in range(_INPUTS):
+            u[i] = fp[i] * U[i] + fp[4 + i]
+    else:
+        for i in range(_INPUTS):
+            u[i] = U[i]

@@ -1,0 +1,216 @@
+"""Tracking and control metrics, streamed during a run or computed from traces (layer L5).
+
+Samples are the control instants ``t_k = k dt`` before divergence. Each metric is given over the
+whole run and over its steady part (``t >= transient``, 10 s by default):
+
+* ``rmse`` of x, y, z (against the reference) and roll, pitch, yaw (against the commanded,
+  filtered attitude references), m and rad;
+* ``max_error`` of x, y, z (m);
+* ``control_effort``: ``sum_k U_i(t_k)^2 dt`` of the commanded inputs (N^2 s, N^2 m^2 s);
+* ``chattering``: total variation of each commanded input per second, ``sum |dU_i| / T``;
+* for step-like (hover) references only: ``overshoot`` (% of the step) and ``settling_time``
+  (s, 2 % band) of x, y, z; ``None`` where there is no step or the run never settles.
+
+The streaming accumulators are compiled (:func:`accumulate`), so memory does not grow with the
+duration; :func:`from_traces` computes the same numbers with NumPy from recorded traces and is the
+reference they are tested against.
+"""
+
+import numpy as np
+
+from ._jit import njit
+from .model.state import CHANNELS, INPUT_NAMES
+
+__all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "N_ACC",
+           "SETTLING_BAND"]
+
+SETTLING_BAND = 0.02
+
+# accumulator layout, per window (0: whole run, 1: t >= transient)
+_COUNT, _SQ, _MAX, _EFF, _TV = 0, 1, 7, 10, 14
+_WINDOW = 18
+_OVER, _LAST_OUT, _STEP = 36, 39, 42
+N_ACC = 45
+
+_POS = CHANNELS[:3]
+
+
+def _window_names(prefix):
+    return ([f"{prefix}rmse_{c}" for c in CHANNELS] + [f"{prefix}max_error_{c}" for c in _POS]
+            + [f"{prefix}control_effort_{u}" for u in INPUT_NAMES]
+            + [f"{prefix}chattering_{u}" for u in INPUT_NAMES])
+
+
+#: Flat metric names (the columns of sweep tables); ``steady_`` is the part after the transient.
+METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
+                     + [f"settling_time_{c}" for c in _POS] + _window_names("steady_"))
+
+
+@njit
+def accumulate(acc, t, dt, err, pos_err, U, U_prev, steady, first):
+    """Add one sample to a run's accumulators.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (N_ACC,)
+        Accumulators of the run (zero at the start).
+    t, dt : float
+        Sample time and period (s).
+    err : ndarray, shape (6,)
+        Errors of x, y, z (reference - state) and roll, pitch, yaw (command - state).
+    pos_err : ndarray, shape (3,)
+        Position errors (the first three of ``err``).
+    U, U_prev : ndarray, shape (4,)
+        Commanded inputs at this and the previous sample.
+    steady : bool
+        Whether ``t`` is past the transient.
+    first : bool
+        Whether this is the run's first sample (it defines the step of step-like references).
+    """
+    if first:
+        for i in range(3):
+            acc[_STEP + i] = pos_err[i]
+            acc[_OVER + i] = -np.inf
+            acc[_LAST_OUT + i] = -1.0
+    for w in range(2):
+        if w == 1 and not steady:
+            break
+        o = w * _WINDOW
+        if acc[o + _COUNT] > 0:
+            for i in range(4):
+                acc[o + _TV + i] += abs(U[i] - U_prev[i])
+        acc[o + _COUNT] += 1.0
+        for i in range(6):
+            acc[o + _SQ + i] += err[i] * err[i]
+        for i in range(3):
+            acc[o + _MAX + i] = max(acc[o + _MAX + i], abs(err[i]))
+        for i in range(4):
+            acc[o + _EFF + i] += U[i] * U[i] * dt
+    for i in range(3):
+        step = acc[_STEP + i]
+        if step != 0.0:
+            acc[_OVER + i] = max(acc[_OVER + i], -err[i] * np.sign(step))
+            if abs(err[i]) > SETTLING_BAND * abs(step):
+                acc[_LAST_OUT + i] = t
+
+
+def finalize(acc, dt, step_like):
+    """Metric arrays from accumulators.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n, N_ACC)
+    dt : ndarray, shape (n,)
+        Sample periods (s).
+    step_like : ndarray of bool, shape (n,)
+        Runs whose reference is a set-point (overshoot and settling time apply).
+
+    Returns
+    -------
+    dict of str to ndarray, shape (n,)
+        Keys :data:`METRIC_NAMES`; NaN where a metric does not apply.
+    """
+    acc = np.asarray(acc, dtype=np.float64)
+    out = {}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for w, prefix in ((0, ""), (1, "steady_")):
+            o = w * _WINDOW
+            count = acc[:, o + _COUNT]
+            valid = count > 0
+            for i, c in enumerate(CHANNELS):
+                out[f"{prefix}rmse_{c}"] = np.where(valid, np.sqrt(acc[:, o + _SQ + i] / count),
+                                                    np.nan)
+            for i, c in enumerate(_POS):
+                out[f"{prefix}max_error_{c}"] = np.where(valid, acc[:, o + _MAX + i], np.nan)
+            span = (count - 1) * dt
+            for i, u in enumerate(INPUT_NAMES):
+                out[f"{prefix}control_effort_{u}"] = np.where(valid, acc[:, o + _EFF + i], np.nan)
+                out[f"{prefix}chattering_{u}"] = np.where(count > 1, acc[:, o + _TV + i] / span,
+                                                          np.nan)
+            if w == 0:
+                for i, c in enumerate(_POS):
+                    step = np.abs(acc[:, _STEP + i])
+                    applies = step_like & (step > 0) & valid
+                    over = 100.0 * np.maximum(acc[:, _OVER + i], 0.0) / step
+                    out[f"overshoot_{c}"] = np.where(applies, over, np.nan)
+                    last = acc[:, _LAST_OUT + i]
+                    last_sample = (count - 1) * dt
+                    settled = applies & (last < last_sample - 0.5 * dt)
+                    out[f"settling_time_{c}"] = np.where(
+                        settled, np.where(last < 0.0, 0.0, last + dt), np.nan)
+    return {name: out[name] for name in METRIC_NAMES}
+
+
+def from_traces(t, err, U, dt, transient, step_like=False):
+    """The same metrics from the traces of one run (NumPy reference of the streaming form).
+
+    Parameters
+    ----------
+    t : ndarray, shape (k,)
+        Every control instant of the run (s).
+    err : ndarray, shape (k, 6)
+        Errors as in :func:`accumulate`.
+    U : ndarray, shape (k, 4)
+        Commanded inputs.
+    dt, transient : float
+        Sample period and start of the steady part (s).
+    step_like : bool
+        Whether the reference is a set-point.
+
+    Returns
+    -------
+    dict of str to float
+    """
+    out = {}
+    for prefix, mask in (("", np.ones_like(t, dtype=bool)), ("steady_", t >= transient)):
+        e, u = err[mask], U[mask]
+        ok = len(e) > 0
+        for i, c in enumerate(CHANNELS):
+            out[f"{prefix}rmse_{c}"] = float(np.sqrt(np.mean(e[:, i] ** 2))) if ok else np.nan
+        for i, c in enumerate(_POS):
+            out[f"{prefix}max_error_{c}"] = float(np.max(np.abs(e[:, i]))) if ok else np.nan
+        for i, name in enumerate(INPUT_NAMES):
+            out[f"{prefix}control_effort_{name}"] = float(np.sum(u[:, i] ** 2) * dt) if ok \
+                else np.nan
+            out[f"{prefix}chattering_{name}"] = (float(np.sum(np.abs(np.diff(u[:, i])))
+                                                       / ((len(u) - 1) * dt))
+                                                 if len(u) > 1 else np.nan)
+    for i, c in enumerate(_POS):
+        step = err[0, i]
+        over = settle = np.nan
+        if step_like and step != 0.0:
+            over = 100.0 * max(float(np.max(-err[:, i] * np.sign(step))), 0.0) / abs(step)
+            outside = np.nonzero(np.abs(err[:, i]) > SETTLING_BAND * abs(step))[0]
+            if len(outside) == 0:
+                settle = 0.0
+            elif outside[-1] < len(t) - 1:
+                settle = float(t[outside[-1]] + dt)
+        out[f"overshoot_{c}"] = over
+        out[f"settling_time_{c}"] = settle
+    return {name: out[name] for name in METRIC_NAMES}
+
+
+def _value(v):
+    v = float(v)
+    return None if not np.isfinite(v) else v
+
+
+def nested(flat, i):
+    """JSON form of run ``i``'s metrics: ``{"rmse": {"x": ...}, ..., "after_transient": {...}}``.
+
+    NaN (a metric that does not apply) becomes ``None``.
+    """
+    def window(prefix):
+        return {
+            "rmse": {c: _value(flat[f"{prefix}rmse_{c}"][i]) for c in CHANNELS},
+            "max_error": {c: _value(flat[f"{prefix}max_error_{c}"][i]) for c in _POS},
+            "control_effort": {u: _value(flat[f"{prefix}control_effort_{u}"][i])
+                               for u in INPUT_NAMES},
+            "chattering": {u: _value(flat[f"{prefix}chattering_{u}"][i]) for u in INPUT_NAMES},
+        }
+
+    doc = window("")
+    doc["overshoot_percent"] = {c: _value(flat[f"overshoot_{c}"][i]) for c in _POS}
+    doc["settling_time"] = {c: _value(flat[f"settling_time_{c}"][i]) for c in _POS}
+    doc["after_transient"] = window("steady_")
+    return doc

@@ -1,0 +1,1 @@
+"""The quadcopter model: state layout, numeric dynamics, symbolic derivation (layer L1)."""

@@ -1,0 +1,251 @@
+"""Scenario records, the built-in scenarios, TOML loading and validation (layer L4).
+
+A scenario file starts from ``paper-nominal`` (or the built-in that ``base`` names) and changes
+only what it sets; ``[[disturbances]]`` replaces the base's list. ``--set`` overrides use dotted
+keys with TOML values (``faults.rho[1]=0.5``). Every problem is reported as one line
+``source: key: message`` before any work starts.
+"""
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ._config import (ConfigError, build, check, format_value, get_key, merge, parse_key,
+                      set_key, to_dict)
+from .controllers import ControllerSpecs
+from .disturbances import Disturbance
+from .faults import FaultSpec
+from .params import CommandFilter, VehicleParams, param
+from .trajectory import TrajectorySpec
+
+__all__ = ["Scenario", "DivergenceLimits", "BUILTINS", "builtin_names", "load_scenario",
+           "parse_overrides", "get_value", "ConfigError", "MAX_STEPS"]
+
+#: Upper bound on the time steps of one run (duration / dt).
+MAX_STEPS = 20_000_000
+
+
+@dataclass(frozen=True)
+class DivergenceLimits:
+    """When a run counts as diverged (it is stopped there, with a status and a time)."""
+
+    tilt: float = param(math.pi / 2, "rad", "largest |roll| or |pitch|", gt=0, le=math.pi)
+    position_error: float = param(10.0, "m", "largest distance from the reference", gt=0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one run needs besides the controller's name."""
+
+    name: str = param("paper-nominal", "", "scenario name", required=True)
+    description: str = param("", "", "one-line description")
+    duration: float = param(40.0, "s", "simulated time", gt=0)
+    dt: float = param(0.001, "s", "integration and control period", gt=0)
+    transient: float = param(10.0, "s", "start of the steady part of the metrics", ge=0)
+    seed: int = param(0, "", "seed of random disturbances", ge=0)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
+    faults: FaultSpec = field(default_factory=FaultSpec)
+    disturbances: tuple[Disturbance, ...] = ()
+    controllers: ControllerSpecs = field(default_factory=ControllerSpecs)
+    command_filter: CommandFilter = field(default_factory=CommandFilter)
+    divergence: DivergenceLimits = field(default_factory=DivergenceLimits)
+
+    @property
+    def n_steps(self):
+        """Number of control steps, ``round(duration / dt)``."""
+        return int(round(self.duration / self.dt))
+
+    def to_dict(self):
+        """TOML-shaped dict of the whole scenario."""
+        return to_dict(self)
+
+
+def _paper_disturbances():
+    # Paper: d1 = 0.1 sin(0.5t), d2 = 0.15 cos(0.3t), d3 = 0.2 sin(0.4t), d4 = 0.1 sin(0.6t),
+    # d5 = 0.12 cos(0.5t), d6 = 0.18 sin(0.7t).
+    table = (("x", "sine", 0.1, 0.5), ("y", "cosine", 0.15, 0.3), ("z", "sine", 0.2, 0.4),
+             ("roll", "sine", 0.1, 0.6), ("pitch", "cosine", 0.12, 0.5),
+             ("yaw", "sine", 0.18, 0.7))
+    return [{"channel": c, "kind": k, "amplitude": a, "omega": w} for c, k, a, w in table]
+
+
+_PAPER_FAULT = {
+    "faults": {"rho": [0.8, 0.7, 0.75, 0.65], "bias": [0.5, 0.3, 0.4, 0.2],
+               "active": [True, True, True, True]},
+    "disturbances": _paper_disturbances(),
+}
+
+#: name -> (description, overrides of paper-nominal)
+BUILTINS = {
+    "paper-nominal": ("the paper's vehicle, gains and helix (40 s), no faults, no disturbances",
+                      {}),
+    "step-nominal": ("from rest at the origin to a hover set-point at (1, 1, 1) m, 20 s, healthy",
+                     {"duration": 20.0,
+                      "trajectory": {"kind": "hover", "position": [1.0, 1.0, 1.0]}}),
+    "paper-fault": ("the paper's faults and six sinusoidal disturbances; biases read literally "
+                    "in N and N*m", _PAPER_FAULT),
+    "paper-fault-accel": ("paper-fault with the biases read as channel accelerations "
+                          "(m/s^2, rad/s^2)",
+                          merge(_PAPER_FAULT, {"faults": {"bias_units": "acceleration"}})),
+    "paper-fault-printed": ("paper-fault-accel with the observer sign as printed in the paper "
+                            "(unstable)",
+                            merge(_PAPER_FAULT, {
+                                "faults": {"bias_units": "acceleration"},
+                                "controllers": {"ndo-smc": {"observer": {"sign": "printed"}}}})),
+}
+
+
+def builtin_names():
+    """Names of the built-in scenarios, in the order ``ftc scenarios`` lists them."""
+    return list(BUILTINS)
+
+
+def _builtin_dict(name):
+    description, overrides = BUILTINS[name]
+    base = to_dict(Scenario())
+    return copy.deepcopy(merge(base, {**overrides, "name": name, "description": description}))
+
+
+def parse_overrides(items, source="--set"):
+    """``["faults.rho[1]=0.5", ...]`` -> list of (key text, tokens, value).
+
+    Values are TOML (``[1, 1, 1, 1]``, ``0.5``, ``true``, ``"sat"``); a value that is not TOML is
+    taken as a bare string (``sign=printed``).
+    """
+    parsed, problems = [], []
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            problems.append(f"{source}: {format_value(item)}: must be KEY=VALUE")
+            continue
+        try:
+            tokens = parse_key(key)
+        except ValueError as exc:
+            problems.append(f"{source}: {key}: {exc}")
+            continue
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        parsed.append((key, tokens, value))
+    if problems:
+        raise ConfigError(problems)
+    return parsed
+
+
+def _read_toml(path):
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError([f"{path}: no such file or built-in scenario"
+                           + _closest_builtin(str(path))]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError([f"{path}: not valid TOML ({exc})"]) from None
+
+
+def _closest_builtin(name):
+    import difflib
+
+    close = difflib.get_close_matches(name, builtin_names(), n=1, cutoff=0.5)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _scenario_dict(name_or_path, seen=()):
+    """(merged dict, source label) of a built-in name or a scenario file."""
+    if name_or_path in BUILTINS:
+        return _builtin_dict(name_or_path), name_or_path
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        raise ConfigError([f"{name_or_path}: unknown scenario"
+                           + (_closest_builtin(name_or_path)
+                              or f" (built-ins: {', '.join(builtin_names())})")])
+    data = _read_toml(path)
+    source = str(path)
+    base_name = data.pop("base", "paper-nominal")
+    problems = [f"{source}: {k}: {m}" for k, m in check(Scenario, data)]
+    if "name" not in data:
+        problems.append(f"{source}: name: missing required key")
+    if not isinstance(base_name, str):
+        problems.append(f"{source}: base: must be a string (got {format_value(base_name)})")
+    if problems:
+        raise ConfigError(problems)
+    if base_name in BUILTINS:
+        base = _builtin_dict(base_name)
+    else:
+        base_path = (path.parent / base_name).resolve()
+        if base_path in seen:
+            raise ConfigError([f"{source}: base: circular reference ({base_name})"])
+        try:
+            base, _ = _scenario_dict(str(base_path), seen + (path.resolve(),))
+        except ConfigError as exc:
+            raise ConfigError([f"{source}: base: {format_value(base_name)} is not a built-in "
+                               f"scenario or a valid scenario file"] + exc.problems) from None
+    base.pop("description", None)
+    return merge(base, {"description": "", **data}), source
+
+
+def load_scenario(name_or_path, overrides=()):
+    """Load a scenario by built-in name or TOML path, with ``--set`` style overrides.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A name from :data:`BUILTINS` or a path to a scenario TOML file.
+    overrides : sequence of str or of (key, tokens, value)
+        ``"key=value"`` strings (parsed with :func:`parse_overrides`) or parsed triples.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        With one line per problem, naming the file (or ``--set``) and the key.
+    """
+    data, source = _scenario_dict(str(name_or_path))
+    items = [o for o in overrides if not isinstance(o, str)]
+    items += parse_overrides([o for o in overrides if isinstance(o, str)])
+    problems = []
+    for key, tokens, value in items:
+        try:
+            set_key(data, tokens, value)
+        except KeyError as exc:
+            problems.append(f"--set: {key}: {exc.args[0]}")
+    if problems:
+        raise ConfigError(problems)
+    set_keys = [key for key, _, _ in items]
+    for key, message in check(Scenario, data):
+        origin = "--set" if any(key.startswith(k.split("[")[0]) for k in set_keys) else source
+        problems.append(f"{origin}: {key}: {message}")
+    if problems:
+        raise ConfigError(problems)
+    scenario = build(Scenario, data)
+    problems = [f"{source if not set_keys else source + ' with --set'}: {k}: {m}"
+                for k, m in _cross_check(scenario)]
+    if problems:
+        raise ConfigError(problems)
+    return scenario
+
+
+def _cross_check(s):
+    problems = []
+    if s.dt > s.duration / 10:
+        problems.append(("dt", f"must be at most duration / 10 = {s.duration / 10:g} "
+                               f"(got {s.dt:g})"))
+    elif s.n_steps > MAX_STEPS:
+        problems.append(("dt", f"duration / dt must be at most {MAX_STEPS} steps "
+                               f"(got {s.n_steps})"))
+    return problems
+
+
+def get_value(scenario, key):
+    """Value of a dotted key in a scenario (for sweeps and reports)."""
+    return get_key(to_dict(scenario), parse_key(key))
