@@ -201,30 +201,25 @@ def parse_key(text):
 
 def _walk(data, tokens, create):
     node = data
-    for i, tok in enumerate(tokens[:-1]):
-        where = _path_text(tokens[:i + 1])
-        if isinstance(tok, int):
-            if not isinstance(node, list):
-                raise KeyError(f"{_path_text(tokens[:i])} is not an array")
-            if tok >= len(node):
-                raise KeyError(f"{where}: index out of range (length {len(node)})")
-            node = node[tok]
-        else:
-            if not isinstance(node, dict):
-                raise KeyError(f"{_path_text(tokens[:i])} is not a table")
-            if tok not in node:
-                if not create:
-                    raise KeyError(f"{where}: no such key")
-                node[tok] = {}
-            node = node[tok]
+    for tok in tokens[:-1]:
+        node = _step(node, tok, create)
     return node
 
 
-def _path_text(tokens):
-    text = ""
-    for tok in tokens:
-        text += f"[{tok}]" if isinstance(tok, int) else (("." if text else "") + tok)
-    return text
+def _step(node, tok, create):
+    if isinstance(tok, int):
+        if not isinstance(node, list):
+            raise KeyError("not an array")
+        if tok >= len(node):
+            raise KeyError(f"index out of range (length {len(node)})")
+        return node[tok]
+    if not isinstance(node, dict):
+        raise KeyError("not a table")
+    if tok not in node:
+        if not create:
+            raise KeyError("no such key")
+        node[tok] = {}
+    return node[tok]
 
 
 def set_key(data, tokens, value):
@@ -235,25 +230,12 @@ def set_key(data, tokens, value):
     node = _walk(data, tokens, create=True)
     last = tokens[-1]
     if isinstance(last, int):
-        if not isinstance(node, list):
-            raise KeyError(f"{_path_text(tokens[:-1])} is not an array")
-        if last >= len(node):
-            raise KeyError(f"{_path_text(tokens)}: index out of range (length {len(node)})")
-        node[last] = value
-    else:
-        if not isinstance(node, dict):
-            raise KeyError(f"{_path_text(tokens[:-1])} is not a table")
-        node[last] = value
+        _step(node, last, create=False)   # checks the index
+    elif not isinstance(node, dict):
+        raise KeyError("not a table")
+    node[last] = value
 
 
 def get_key(data, tokens):
     """Value at a parsed key path (``KeyError`` when absent)."""
-    node = _walk(data, tokens, create=False)
-    last = tokens[-1]
-    if isinstance(last, int):
-        if not isinstance(node, list) or last >= len(node):
-            raise KeyError(_path_text(tokens))
-        return node[last]
-    if not isinstance(node, dict) or last not in node:
-        raise KeyError(_path_text(tokens))
-    return node[last]
+    return _step(_walk(data, tokens, create=False), tokens[-1], create=False)

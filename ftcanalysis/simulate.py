@@ -112,17 +112,19 @@ def _run_one(x, veh, fp, tp, g, table, lim, dt, n_steps, transient, every, acc, 
         status = _diverged(x, ref, lim[0], lim[1])
         if status != 0:
             return status, t, rows
-        if k == n_steps:
-            break
+        last = k == n_steps   # the final instant is traced, not counted in the metrics
         control_step(x, ref, cs, g, veh, dt, out, work)
         U = out[OUT_U:OUT_U + 4]
         apply_fault(t, U, fp, u)
-        for i in range(3):
-            err[i] = ref[i] - x[i]
-            err[3 + i] = out[OUT_CMD + i] - x[3 + i]
-        accumulate(acc, t, dt, err, err[:3], U, u_prev, t >= transient, k == 0)
-        for i in range(4):
-            u_prev[i] = U[i]
+        if not last:
+            for i in range(3):
+                err[i] = ref[i] - x[i]
+                err[3 + i] = out[OUT_CMD + i] - x[3 + i]
+            accumulate(acc, t, dt, err, err[:3], U, u_prev, t >= transient, k == 0)
+            for i in range(4):
+                u_prev[i] = U[i]
+        elif not tracing:
+            break
         evaluate(t, table, d)
         plant_rhs(x, u, d, veh, k1)
         if tracing and k % every == 0 and rows < trace.shape[0]:
@@ -143,7 +145,8 @@ def _run_one(x, veh, fp, tp, g, table, lim, dt, n_steps, transient, every, acc, 
                 row[_S + i] = out[OUT_S + i]
                 row[_DEXT + i] = d[i]
             rows += 1
-        _rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)
+        if not last:
+            _rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)
     return 0, n_steps * dt, rows
 
 

@@ -1,0 +1,202 @@
+"""Command line ``ftc`` (layer L9): parses arguments, calls the API, prints. No logic of its own.
+
+Exit codes: 0 success; 1 a run diverged where ``--strict`` was asked; 2 bad input.
+Heavy modules (numba kernels) are imported only by the commands that need them.
+"""
+
+import argparse
+import json
+import sys
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        print(f"ftc: error: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def _add_common(p, json_help="print one JSON document on stdout and nothing else"):
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key with a TOML value, e.g. faults.rho[1]=0.5")
+    p.add_argument("--json", action="store_true", help=json_help)
+    p.add_argument("--strict", action="store_true", help="exit with code 1 if a run diverges")
+
+
+def _parser():
+    parser = _Parser(prog="ftc", description="Analyse fault-tolerant quadcopter controllers.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("simulate", help="one scenario, one controller")
+    p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
+    p.add_argument("--controller", required=True, help="pid | smc | ndo-smc")
+    p.add_argument("--out", metavar="DIR", help="write DIR/traces.csv and DIR/metrics.json")
+    p.add_argument("--trace-every", type=int, default=10, metavar="N",
+                   help="with --out, record every N-th control step (default 10)")
+    _add_common(p)
+
+    p = sub.add_parser("compare", help="one scenario, several controllers")
+    p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
+    p.add_argument("--controllers", default="pid,smc,ndo-smc",
+                   help="comma-separated controller names (default pid,smc,ndo-smc)")
+    _add_common(p)
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.add_argument("--json", action="store_true", help="print the list as JSON")
+    return parser
+
+
+def _fail(problems):
+    for line in problems:
+        print(line, file=sys.stderr)
+    return 2
+
+
+def _controllers(text):
+    from .controllers import CONTROLLERS
+    from .scenarios import ConfigError
+
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in CONTROLLERS]
+    if not names or bad:
+        import difflib
+
+        problems = []
+        for c in bad or [text]:
+            close = difflib.get_close_matches(c, list(CONTROLLERS), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            problems.append(f"--controllers: {c}: unknown controller (choose from "
+                            f"{', '.join(CONTROLLERS)}){hint}")
+        raise ConfigError(problems)
+    return names
+
+
+def _fmt(v, digits=4):
+    return "-" if v is None else f"{v:.{digits}g}" if isinstance(v, float) else str(v)
+
+
+def _table(headers, rows):
+    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(headers)]
+    lines = ["  ".join(str(h).rjust(w) for h, w in zip(headers, widths)),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(str(c).rjust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines)
+
+
+def _print_runs(runs, title):
+    print(title)
+    print()
+    rows = []
+    for r in runs:
+        m = r["metrics"]
+        rows.append([r["controller"], r["status"], _fmt(r["t_end"])]
+                    + [_fmt(m["rmse"][c]) for c in ("x", "y", "z")]
+                    + [_fmt(m["max_error"][c]) for c in ("x", "y", "z")]
+                    + [_fmt(m["rmse"][c]) for c in ("roll", "pitch", "yaw")])
+    print(_table(["controller", "status", "t_end[s]", "rmse_x[m]", "rmse_y[m]", "rmse_z[m]",
+                  "max_x[m]", "max_y[m]", "max_z[m]", "rmse_roll", "rmse_pitch",
+                  "rmse_yaw[rad]"], rows))
+    print()
+    rows = []
+    for r in runs:
+        m = r["metrics"]
+        rows.append([r["controller"]]
+                    + [_fmt(m["control_effort"][u]) for u in ("u1", "u2", "u3", "u4")]
+                    + [_fmt(m["chattering"][u]) for u in ("u1", "u2", "u3", "u4")])
+    print(_table(["controller", "effort_U1[N2s]", "effort_U2", "effort_U3", "effort_U4[N2m2s]",
+                  "chat_U1[N/s]", "chat_U2", "chat_U3", "chat_U4[Nm/s]"], rows))
+    steps = [r for r in runs if any(v is not None for v in r["metrics"]["overshoot_percent"]
+                                    .values())]
+    if steps:
+        print()
+        rows = [[r["controller"]]
+                + [_fmt(r["metrics"]["overshoot_percent"][c], 3) for c in ("x", "y", "z")]
+                + [_fmt(r["metrics"]["settling_time"][c], 3) for c in ("x", "y", "z")]
+                for r in steps]
+        print(_table(["controller", "overshoot_x[%]", "overshoot_y", "overshoot_z",
+                      "settle_x[s]", "settle_y", "settle_z"], rows))
+    diverged = [r for r in runs if r["status"] != "ok"]
+    for r in diverged:
+        print(f"\n{r['controller']}: diverged ({r['status']}) at t = {r['t_end']:.3f} s; "
+              "metrics cover the run up to then")
+
+
+def _cmd_scenarios(args):
+    from .scenarios import BUILTINS
+
+    if args.json:
+        print(json.dumps([{"name": k, "description": v[0]} for k, v in BUILTINS.items()],
+                         indent=2))
+    else:
+        width = max(map(len, BUILTINS))
+        for name, (description, _) in BUILTINS.items():
+            print(f"{name.ljust(width)}  {description}")
+    return 0
+
+
+def _cmd_simulate(args):
+    from .controllers import CONTROLLERS
+    from .scenarios import ConfigError, load_scenario
+    from .simulate import simulate, write_json
+
+    if args.controller not in CONTROLLERS:
+        _controllers(args.controller)
+    if args.trace_every < 1:
+        raise ConfigError([f"--trace-every: must be >= 1 (got {args.trace_every})"])
+    scenario = load_scenario(args.scenario, args.overrides)
+    result = simulate(scenario, args.controller, traces=bool(args.out),
+                      trace_every=args.trace_every)
+    doc = result.run_json(0)
+    if args.out:
+        import os
+
+        try:
+            result.to_csv(os.path.join(args.out, "traces.csv"))
+            write_json(os.path.join(args.out, "metrics.json"), doc)
+        except OSError as exc:
+            raise ConfigError([f"{args.out}: cannot write output ({exc.strerror})"]) from None
+    if args.json:
+        print(json.dumps(doc, indent=2, sort_keys=True))
+    else:
+        _print_runs([doc], f"scenario {scenario.name}: {scenario.description}")
+        if args.out:
+            print(f"\nwrote {args.out}/traces.csv and {args.out}/metrics.json")
+    return 1 if args.strict and doc["status"] != "ok" else 0
+
+
+def _cmd_compare(args):
+    from .scenarios import load_scenario
+    from .simulate import compare
+
+    controllers = _controllers(args.controllers)
+    scenario = load_scenario(args.scenario, args.overrides)
+    result = compare(scenario, controllers, traces=False)
+    runs = [result.run_json(i) for i in range(len(result))]
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, "runs": runs}, indent=2, sort_keys=True))
+    else:
+        _print_runs(runs, f"scenario {scenario.name}: {scenario.description}")
+    return 1 if args.strict and any(r["status"] != "ok" for r in runs) else 0
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "compare": _cmd_compare, "scenarios": _cmd_scenarios}
+
+
+def main(argv=None):
+    """Entry point of ``ftc``; returns the exit code."""
+    args = _parser().parse_args(argv)
+    from ._config import ConfigError
+
+    try:
+        return _COMMANDS[args.command](args)
+    except ConfigError as exc:
+        return _fail(exc.problems)
+    except KeyboardInterrupt:
+        print("ftc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

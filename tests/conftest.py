@@ -1,0 +1,16 @@
+"""Shared helpers of the test suite."""
+
+import numpy as np
+import pytest
+
+from ftcanalysis.scenarios import load_scenario
+
+
+@pytest.fixture(scope="session")
+def paper_fault():
+    return load_scenario("paper-fault")
+
+
+def position_rmse(result, i=0):
+    """3-D position RMSE of run ``i`` (m): the root of the sum of the axis MSEs."""
+    return float(np.sqrt(sum(result.metrics[f"rmse_{c}"][i] ** 2 for c in "xyz")))

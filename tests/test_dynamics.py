@@ -1,0 +1,58 @@
+"""The numeric right-hand side against the paper's equations worked out by hand."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ftcanalysis.model.dynamics import rhs
+from ftcanalysis.model.state import N_STATES, STATE_INDEX
+from ftcanalysis.params import PAPER_VEHICLE, VehicleParams
+
+
+def paper_equations(x, u, d, p):
+    """The paper's six equations (first display of paper.md), written out term by term."""
+    X, Y, Z, phi, th, psi, vx, vy, vz, dphi, dth, dpsi = x
+    u1, u2, u3, u4 = u
+    m = p.mass
+    return [
+        vx, vy, vz, dphi, dth, dpsi,
+        -p.K1 / m * vx + u1 / m * (math.cos(phi) * math.sin(th) * math.cos(psi)
+                                   + math.sin(phi) * math.sin(psi)) + d[0],
+        -p.K2 / m * vy + u1 / m * (math.cos(phi) * math.sin(th) * math.sin(psi)
+                                   - math.sin(phi) * math.cos(psi)) + d[1],
+        -p.K3 / m * vz + u1 / m * math.cos(phi) * math.cos(th) - p.g + d[2],
+        (p.Iy - p.Iz) / p.Ix * dth * dpsi - p.K4 / p.Ix * dphi + u2 / p.Ix + d[3],
+        (p.Iz - p.Ix) / p.Iy * dphi * dpsi - p.K5 / p.Iy * dth + u3 / p.Iy + d[4],
+        (p.Ix - p.Iy) / p.Iz * dphi * dth - p.K6 / p.Iz * dpsi + u4 / p.Iz + d[5],
+    ]
+
+
+def test_rhs_matches_paper_equations_at_random_batch_states():
+    rng = np.random.default_rng(1)
+    n = 50
+    x = rng.uniform(-1.2, 1.2, (n, N_STATES))
+    u = rng.uniform([0, -0.5, -0.5, -0.5], [25, 0.5, 0.5, 0.5], (n, 4))
+    d = rng.normal(0, 0.3, (n, 6))
+    got = rhs(x, u, d)
+    want = np.array([paper_equations(x[i], u[i], d[i], PAPER_VEHICLE) for i in range(n)])
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+
+
+def test_rhs_per_run_vehicles():
+    heavy = VehicleParams(mass=2.0, Ix=0.02)
+    x = np.zeros((2, N_STATES))
+    got = rhs(x, [[10.0, 0.01, 0, 0]] * 2, vehicle=[PAPER_VEHICLE, heavy])
+    # hand values: z'' = u1/m - g; roll'' = u2 / Ix
+    assert got[0, 8] == pytest.approx(10.0 / 1.2 - 9.8, abs=1e-14)
+    assert got[1, 8] == pytest.approx(10.0 / 2.0 - 9.8, abs=1e-14)
+    assert got[0, 9] == pytest.approx(0.01 / 0.0091, rel=1e-14)
+    assert got[1, 9] == pytest.approx(0.01 / 0.02, rel=1e-14)
+
+
+def test_hover_is_an_equilibrium():
+    x = np.zeros((3, N_STATES))
+    x[:, :3] = [[0, 0, 0], [1, -2, 5], [3, 3, 3]]
+    x[:, STATE_INDEX["yaw"]] = [0.0, 0.7, -2.0]   # any heading
+    u = [PAPER_VEHICLE.mass * PAPER_VEHICLE.g, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(rhs(x, u), 0.0, atol=1e-14)

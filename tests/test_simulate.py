@@ -1,0 +1,152 @@
+"""The batch simulator against independent references (solve_ivp, closed forms, itself at n=1)."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from conftest import position_rmse
+from ftcanalysis.controllers.cascade import N_CSTATE
+from ftcanalysis.metrics import METRIC_NAMES, from_traces
+from ftcanalysis.model.state import N_STATES, STATE_NAMES
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulate import TRACE_NAMES, closed_loop_step, compare, simulate
+
+
+def test_rk4_matches_solve_ivp_on_the_sampled_data_pid_loop():
+    """RK4 with the commands held over each step against DOP853 at rtol 1e-10, atol 1e-12.
+
+    The reference integrates the same sampled-data loop (the controller runs at each control
+    instant, the plant is integrated between them), so the only difference is the integrator.
+    """
+    scenario = load_scenario("paper-nominal", ["duration=2.0"])
+    result = simulate(scenario, "pid", traces=True, trace_every=1)
+    states = np.column_stack([result.trace(0)[n] for n in STATE_NAMES])
+    control, plant = closed_loop_step(scenario, "pid")
+    x, cs = np.zeros(N_STATES), np.zeros(N_CSTATE)
+    dt = scenario.dt
+    worst = 0.0
+    for k in range(scenario.n_steps):
+        worst = max(worst, np.max(np.abs(x - states[k])))
+        t = k * dt
+        _, u = control(t, x, cs)
+        sol = solve_ivp(lambda tt, xx: plant(tt, xx, u), (t, t + dt), x, method="DOP853",
+                        rtol=1e-10, atol=1e-12)
+        x = sol.y[:, -1]
+    assert worst < 1e-6, worst
+
+
+def test_batch_equals_runs_one_at_a_time():
+    base = load_scenario("paper-fault-accel", ["duration=6.0"])
+    variants = [load_scenario("paper-fault-accel",
+                              ["duration=6.0", f"faults.rho[1]={rho}", f"seed={k}",
+                               f"faults.onset={k * 0.5}"])
+                for k, rho in enumerate((1.0, 0.8, 0.6, 0.4))]
+    scenarios = [base] + variants
+    controllers = ["pid", "smc", "ndo-smc", "ndo-smc", "pid"]
+    batch = simulate(scenarios, controllers, traces=False)
+    for i, (s, c) in enumerate(zip(scenarios, controllers)):
+        one = simulate(s, c, traces=False)
+        assert batch.status[i] == one.status[0]
+        for name in METRIC_NAMES:
+            np.testing.assert_allclose(batch.metrics[name][i], one.metrics[name][0],
+                                       rtol=1e-12, atol=0, equal_nan=True, err_msg=name)
+
+
+def test_streamed_metrics_equal_metrics_from_traces():
+    for name, ctrl in (("paper-fault-accel", "ndo-smc"), ("step-nominal", "pid")):
+        scenario = load_scenario(name, ["duration=12.0"])
+        r = simulate(scenario, ctrl, traces=True, trace_every=1)
+        # metrics cover the control instants before the end; the trace adds the final one
+        tr = {k: v[:scenario.n_steps] for k, v in r.trace(0).items()}
+        err = np.column_stack([tr["x_ref"] - tr["x"], tr["y_ref"] - tr["y"],
+                               tr["z_ref"] - tr["z"], tr["roll_cmd"] - tr["roll"],
+                               tr["pitch_cmd"] - tr["pitch"], tr["yaw_cmd"] - tr["yaw"]])
+        U = np.column_stack([tr[f"U{i}"] for i in range(1, 5)])
+        ref = from_traces(tr["t"], err, U, scenario.dt, scenario.transient,
+                          step_like=scenario.trajectory.kind == "hover")
+        for key in METRIC_NAMES:
+            np.testing.assert_allclose(r.metrics[key][0], ref[key], rtol=1e-9, atol=1e-12,
+                                       equal_nan=True, err_msg=f"{name} {key}")
+
+
+def test_same_inputs_same_numbers():
+    s = load_scenario("paper-fault-accel", ["duration=5.0",
+                                           "disturbances=[{channel='x', kind='noise', "
+                                           "amplitude=0.2, band=3.0}]"])
+    a = simulate([s] * 3, "ndo-smc", traces=False)
+    b = simulate([s] * 3, "ndo-smc", traces=False)
+    for key in METRIC_NAMES:
+        np.testing.assert_array_equal(a.metrics[key], b.metrics[key])
+
+
+@pytest.mark.parametrize("controller,switching,limit", [("pid", "sign", 0.01),
+                                                       ("ndo-smc", "sat", 0.02)])
+def test_halving_dt_changes_position_rmse_little(controller, switching, limit):
+    sets = [f"controllers.{controller}.switching='{switching}'"] if controller != "pid" else []
+    runs = [load_scenario("paper-nominal", sets + [f"dt={dt}"]) for dt in (0.001, 0.0005)]
+    r = simulate(runs, controller, traces=False)
+    coarse, fine = position_rmse(r, 0), position_rmse(r, 1)
+    assert abs(coarse - fine) / fine < limit
+
+
+def test_sign_switching_chattering_scales_with_the_step():
+    """With sign(s) on the sliding surface the input switches at every step: the total
+    variation per second doubles when dt halves (README, 'Step size')."""
+    runs = [load_scenario("paper-nominal", [f"dt={dt}", "duration=15.0"])
+            for dt in (0.001, 0.0005)]
+    r = simulate(runs, "ndo-smc", traces=False)
+    ratio = r.metrics["steady_chattering_u1"][1] / r.metrics["steady_chattering_u1"][0]
+    assert ratio == pytest.approx(2.0, rel=0.1)
+
+
+HOVER_Z = ["trajectory.kind='hover'", "trajectory.position=[0.0, 0.0, 0.0]", "duration=30.0",
+           "disturbances=[{channel='z', kind='constant', amplitude=1.0}]"]
+
+
+def test_constant_disturbance_smc_offset_and_ndo_removes_it():
+    scenario = load_scenario("paper-nominal", HOVER_Z)
+    r = compare(scenario, ["smc", "ndo-smc"], traces=True, trace_every=100)
+    smc, ndo = r.trace(0), r.trace(1)
+    g = scenario.controllers.smc.position
+    # s' = -eps sign(s) - eta s - D = 0 and s = c e at rest: e = -(|D| - eps) / (c eta)
+    expected = -(1.0 - g.eps) / (g.c * g.eta)
+    assert smc["z_ref"][-1] - smc["z"][-1] == pytest.approx(expected, rel=1e-6)
+    # the observer's estimate converges to the true lumped disturbance (1.0 m/s^2)
+    assert ndo["D_z"][-1] == pytest.approx(1.0, abs=1e-6)
+    assert ndo["Dhat_z"][-1] == pytest.approx(1.0, rel=1e-3)
+    assert abs(ndo["z_ref"][-1] - ndo["z"][-1]) < 1e-3
+
+
+@pytest.mark.parametrize("scenario", ["paper-fault-printed", "paper-nominal"])
+def test_printed_observer_sign_is_reported_as_diverged(scenario):
+    s = load_scenario(scenario, ["controllers.ndo-smc.observer.sign='printed'"])
+    r = compare(s, ["smc", "ndo-smc"], traces=False)
+    assert r.status[1] != "ok" and r.t_end[1] < s.duration
+    assert r.status[0] == "ok" if scenario == "paper-nominal" else True
+    assert np.isfinite(r.metrics["rmse_x"][1])   # metrics up to the divergence
+
+
+def test_divergence_statuses():
+    # no thrust at all: the vehicle falls until the position error bound (2 m) is passed;
+    # free fall from rest covers 2 m in sqrt(2 * 2 / 9.8) s (drag changes it by < 1e-3)
+    fall = load_scenario("paper-nominal", ["faults.rho=[0.0, 1.0, 1.0, 1.0]",
+                                           "trajectory.kind='hover'",
+                                           "divergence.position_error=2.0"])
+    r = simulate(fall, "pid", traces=False)
+    assert r.status[0] == "position-error"
+    assert r.t_end[0] == pytest.approx(np.sqrt(4 / 9.8), abs=2e-3)
+    tilt = load_scenario("paper-fault")       # literal 0.3 N*m roll bias on Ix = 0.0091
+    r = simulate(tilt, "smc", traces=False)
+    assert r.status[0] == "tilt-limit" and r.t_end[0] < 1.0
+
+
+def test_trace_columns_and_nan_free_ok_runs():
+    r = simulate(load_scenario("paper-fault-accel", ["duration=3.0"]), "ndo-smc", traces=True)
+    assert r.traces.shape[2] == len(TRACE_NAMES)
+    tr = r.trace(0)
+    assert len(tr["t"]) == 301
+    for name in TRACE_NAMES:
+        assert np.all(np.isfinite(tr[name])), name
+    for name in METRIC_NAMES:
+        if not name.startswith(("overshoot", "settling", "steady")):
+            assert np.isfinite(r.metrics[name][0]), name
