@@ -22,7 +22,7 @@ __all__ = ["njit", "cached_njit"]
 _PACKAGE = Path(__file__).resolve().parent
 
 #: Plain compiled helper (not cached on its own; compiled into the kernels that call it).
-njit = numba.njit(cache=False, nogil=True)
+njit = numba.njit(cache=False, nogil=True, error_model="numpy")
 
 
 def _source_hash():
@@ -65,6 +65,6 @@ def cached_njit(**options):
 
     def decorate(func):
         with _numba_cache_dir():
-            return numba.njit(cache=True, nogil=True, **options)(func)
+            return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(func)
 
     return decorate

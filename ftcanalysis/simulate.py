@@ -75,7 +75,11 @@ def _diverged(x, ref, tilt, bound):
 
 @njit
 def _rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d):
-    """One RK4 step of the plant with ``u`` held; ``k1`` must hold F(t, x) on entry."""
+    """One RK4 step of the plant with ``u`` held.
+
+    ``k1`` must hold F(t, x) on entry; on return ``d`` holds the disturbances at ``t + dt``
+    (the next step's ``d(t)``).
+    """
     for i in range(N_STATES):
         xt[i] = x[i] + 0.5 * dt * k1[i]
     evaluate(t + 0.5 * dt, table, d)
@@ -106,6 +110,7 @@ def _run_one(x, veh, fp, tp, g, table, lim, dt, n_steps, transient, every, acc, 
                           np.empty(N_STATES), np.empty(N_STATES))
     tracing = trace.shape[0] > 0
     rows = 0
+    evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
     for k in range(n_steps + 1):
         t = k * dt
         reference(t, tp, ref)
@@ -125,7 +130,6 @@ def _run_one(x, veh, fp, tp, g, table, lim, dt, n_steps, transient, every, acc, 
                 u_prev[i] = U[i]
         elif not tracing:
             break
-        evaluate(t, table, d)
         plant_rhs(x, u, d, veh, k1)
         if tracing and k % every == 0 and rows < trace.shape[0]:
             row = trace[rows]

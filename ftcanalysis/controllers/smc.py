@@ -46,4 +46,15 @@ def attitude_law(e, edot, acc_ref, f, dhat, c, k1, k2, alpha, beta, kind, bounda
     s = edot + c * e
     sw = switch(s, kind, boundary)
     mag = abs(s)
-    return acc_ref - f - dhat + c * edot + (k1 * mag ** alpha + k2 * mag ** beta) * sw, s
+    reach = k1 * _power(mag, alpha) + k2 * _power(mag, beta)
+    return acc_ref - f - dhat + c * edot + reach * sw, s
+
+
+@njit
+def _power(x, p):
+    """``x ** p`` for ``x >= 0``, with the paper's exponents 1.5 and 0.5 through ``sqrt``."""
+    if p == 0.5:
+        return np.sqrt(x)
+    if p == 1.5:
+        return x * np.sqrt(x)
+    return x ** p

@@ -1,0 +1,108 @@
+"""Throughput of the batch simulator, and its speed against solve_ivp and python-control.
+
+Prints, for the NDO-SMC loop on ``paper-fault-accel`` (the paper's faults and disturbances with
+the biases read as accelerations, so that the flight lasts its 40 s; on the literal
+``paper-fault`` NDO-SMC diverges in 0.4 s), scenario-steps per second at several batch sizes, and
+the wall time of one 40 s flight with the compiled simulator, with
+``scipy.integrate.solve_ivp`` (RK45, ``max_step = dt``) and with python-control's
+``input_output_response`` (same solver settings) on the same closed loop, measured side by side
+in this run. The references integrate the closed loop in continuous time: the controller's
+forward-Euler state update divided by ``dt`` is its state derivative.
+
+Usage: ``python bench/simulate.py [--sizes 1,100,1000,10000] [--batch-duration 4]``
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from ftcanalysis.controllers.cascade import N_CSTATE
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulate import closed_loop_step, simulate
+
+SCENARIO = "paper-fault-accel"
+CONTROLLER = "ndo-smc"
+
+
+def _steps(result):
+    return float(sum(np.round(result.t_end / np.array([s.dt for s in result.scenarios]))))
+
+
+def batch_rate(n, duration, repeats):
+    scenarios = [load_scenario(SCENARIO, [f"duration={duration}"])] * n
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = simulate(scenarios, CONTROLLER, traces=False)
+        best = min(best, time.perf_counter() - t0)
+    return _steps(r) / best, best
+
+
+def continuous_closed_loop(scenario):
+    """``(rhs, X0)`` of the closed loop in continuous time, for the reference integrators."""
+    control, plant = closed_loop_step(scenario, CONTROLLER)
+    dt = scenario.dt
+    cs0 = np.zeros(N_CSTATE)
+    control(0.0, np.zeros(12), cs0)   # initialises the filter and observer states
+
+    def rhs(t, X):
+        x, cs = X[:12], X[12:].copy()
+        _, u = control(t, x, cs)
+        return np.concatenate([plant(t, x, u), (cs - X[12:]) / dt])
+
+    return rhs, np.concatenate([np.zeros(12), cs0])
+
+
+def reference_times(duration):
+    from scipy.integrate import solve_ivp
+
+    import control as ct
+
+    scenario = load_scenario(SCENARIO, [f"duration={duration}"])
+    rhs, X0 = continuous_closed_loop(scenario)
+    dt = scenario.dt
+    t0 = time.perf_counter()
+    sol = solve_ivp(rhs, (0.0, duration), X0, method="RK45", max_step=dt)
+    t_ivp = time.perf_counter() - t0
+    sys = ct.nlsys(lambda t, x, u, params: rhs(t, x), None, inputs=0, states=len(X0),
+                   outputs=len(X0))
+    T = np.linspace(0.0, duration, scenario.n_steps + 1)
+    t0 = time.perf_counter()
+    resp = ct.input_output_response(sys, T, 0, X0, solve_ivp_method="RK45",
+                                    solve_ivp_kwargs={"max_step": dt})
+    t_ct = time.perf_counter() - t0
+    _, t_ftc = batch_rate(1, duration, repeats=5)
+    return t_ftc, t_ivp, t_ct, np.abs(sol.y[:3, -1] - resp.states[:3, -1]).max()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="1,100,1000,10000")
+    ap.add_argument("--batch-duration", type=float, default=4.0,
+                    help="flight duration (s) for n >= 1000 (throughput does not depend on it)")
+    ap.add_argument("--reference-duration", type=float, default=40.0)
+    ap.add_argument("--skip-references", action="store_true")
+    args = ap.parse_args()
+    simulate(load_scenario(SCENARIO, ["duration=0.1"]), CONTROLLER)   # compile / load cache
+
+    print(f"batch throughput, {CONTROLLER} on {SCENARIO}, dt = 1 ms")
+    print(f"{'n':>7}  {'duration[s]':>11}  {'wall[s]':>8}  {'scenario-steps/s':>16}")
+    for n in (int(v) for v in args.sizes.split(",")):
+        duration = 40.0 if n < 1000 else args.batch_duration
+        rate, wall = batch_rate(n, duration, repeats=3 if n <= 100 else 1)
+        print(f"{n:>7}  {duration:>11g}  {wall:>8.3f}  {rate:>16,.0f}")
+    if args.skip_references:
+        return
+    d = args.reference_duration
+    t_ftc, t_ivp, t_ct, agree = reference_times(d)
+    print(f"\none {d:g} s flight (same closed loop, side by side)")
+    print(f"{'integrator':<44} {'wall[s]':>8}  {'ratio':>8}")
+    print(f"{'ftcanalysis (compiled RK4, dt = 1 ms)':<44} {t_ftc:>8.3f}  {1.0:>8.1f}")
+    print(f"{'scipy solve_ivp RK45, max_step = dt':<44} {t_ivp:>8.3f}  {t_ivp / t_ftc:>8.1f}")
+    print(f"{'python-control input_output_response':<44} {t_ct:>8.3f}  {t_ct / t_ftc:>8.1f}")
+    print(f"(solve_ivp and python-control end within {agree:.2g} m of each other)")
+
+
+if __name__ == "__main__":
+    main()
