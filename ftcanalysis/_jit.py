@@ -3,48 +3,26 @@
 Only kernels called from Python are cached (callees are compiled into them). numba's own cache
 checks the time stamp of the file that holds the cached function, not of its callees in other
 files, so a cache could outlive a change to, say, the controllers. The cache therefore lives in a
-folder named after a hash of every source file of the package: a changed file means a new folder.
-It is under ``$FTC_CACHE_DIR`` or ``~/.cache/ftcanalysis`` (or the system temporary folder when the
-home folder is not writable); ``NUMBA_CACHE_DIR``, when set, wins.
+folder named after a hash of every source file of the package (:mod:`ftcanalysis._cache`): a
+changed file means a new folder. ``NUMBA_CACHE_DIR``, when set, wins.
 """
 
 import contextlib
-import hashlib
 import os
-import tempfile
-from pathlib import Path
 
 import numba
 from numba.core import config
 
-__all__ = ["njit", "cached_njit"]
+from ._cache import cache_dir
 
-_PACKAGE = Path(__file__).resolve().parent
+__all__ = ["njit", "cached_njit"]
 
 #: Plain compiled helper (not cached on its own; compiled into the kernels that call it).
 njit = numba.njit(cache=False, nogil=True, error_model="numpy")
 
 
-def _source_hash():
-    digest = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(_PACKAGE.rglob("*.py")):
-        digest.update(path.relative_to(_PACKAGE).as_posix().encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
-
-
 def _cache_dir():
-    root = os.environ.get("FTC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
-                                                           "ftcanalysis")
-    for base in (root, os.path.join(tempfile.gettempdir(), "ftcanalysis-cache")):
-        path = os.path.join(base, "numba-" + _source_hash())
-        try:
-            os.makedirs(path, exist_ok=True)
-            if os.access(path, os.W_OK):
-                return path
-        except OSError:
-            continue
-    return None
+    return cache_dir("numba-" + numba.__version__)
 
 
 @contextlib.contextmanager

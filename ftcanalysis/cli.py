@@ -1,6 +1,7 @@
 """Command line ``ftc`` (layer L9): parses arguments, calls the API, prints. No logic of its own.
 
-Exit codes: 0 success; 1 a run diverged where ``--strict`` was asked; 2 bad input.
+Exit codes: 0 success; 1 a checked condition does not hold (``check``) or a run diverged where
+``--strict`` was asked; 2 bad input.
 Heavy modules (numba kernels) are imported only by the commands that need them.
 """
 
@@ -42,6 +43,17 @@ def _parser():
     p.add_argument("--controllers", default="pid,smc,ndo-smc",
                    help="comma-separated controller names (default pid,smc,ndo-smc)")
     _add_common(p)
+
+    p = sub.add_parser("check", help="symbolic conditions and observer checks for a scenario")
+    p.add_argument("--scenario", default="paper-nominal",
+                   help="built-in name or scenario TOML file (default paper-nominal)")
+    p.add_argument("--from-trace", action="store_true",
+                   help="bound the estimation error by an NDO-SMC simulation of the scenario "
+                        "instead of the observer's linear analysis")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key with a TOML value")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON document on stdout and nothing else")
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -181,7 +193,35 @@ def _cmd_compare(args):
     return 1 if args.strict and any(r["status"] != "ok" for r in runs) else 0
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "compare": _cmd_compare, "scenarios": _cmd_scenarios}
+def _cmd_check(args):
+    from .analysis.checks import all_hold, check
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    trace = None
+    if args.from_trace:
+        from .simulate import simulate
+
+        trace = simulate(scenario, "ndo-smc", traces=True, trace_every=1).trace(0)
+    doc = check(scenario, trace)
+    if args.json:
+        print(json.dumps(doc, indent=2, sort_keys=True))
+    else:
+        print(f"scenario {scenario.name}: conditions of the NDO-SMC design "
+              f"(observer sign: {doc['observer']['sign']})\n")
+        for c in doc["conditions"]:
+            mark = "holds" if c["holds"] else "FAILS"
+            print(f"[{mark}] {c['id']}: {c['expression']}")
+            print(f"        {c['detail']}")
+        held = sum(c["holds"] for c in doc["conditions"])
+        print(f"\n{held} of {len(doc['conditions'])} conditions hold; the printed observer sign "
+              f"is {'stable' if doc['observer']['printed_sign_stable'] else 'unstable'} for "
+              "every positive choice of gains")
+    return 0 if all_hold(doc) else 1
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
+             "scenarios": _cmd_scenarios}
 
 
 def main(argv=None):

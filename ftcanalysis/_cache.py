@@ -1,0 +1,77 @@
+"""The toolkit's on-disk cache folder and the hash that keys it to the installed sources.
+
+Everything cached is keyed by :func:`source_hash`, so a changed or upgraded package never reads
+an older entry. Entries are JSON or numba's own files: nothing is unpickled.
+"""
+
+import functools
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["source_hash", "cache_dir", "load_json", "store_json"]
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+@functools.lru_cache(maxsize=None)
+def source_hash():
+    """Hash of every source file of the installed package (16 hex digits)."""
+    digest = hashlib.sha256()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        digest.update(path.relative_to(_PACKAGE).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cache_dir(kind):
+    """A writable folder ``<root>/<kind>-<source hash>``, or None.
+
+    The root is ``$FTC_CACHE_DIR``, else ``~/.cache/ftcanalysis``, else the system temporary
+    folder.
+    """
+    root = os.environ.get("FTC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                           "ftcanalysis")
+    for base in (root, os.path.join(tempfile.gettempdir(), "ftcanalysis-cache")):
+        path = os.path.join(base, f"{kind}-{source_hash()}")
+        try:
+            os.makedirs(path, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(path, os.W_OK):
+            return path
+    return None
+
+
+def _entry(kind, key):
+    folder = cache_dir(kind)
+    if folder is None:
+        return None
+    name = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:32]
+    return os.path.join(folder, name + ".json")
+
+
+def load_json(kind, key):
+    """The cached document for ``key`` (any JSON-able value), or None."""
+    path = _entry(kind, key)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (TypeError, OSError, ValueError):
+        return None
+
+
+def store_json(kind, key, doc):
+    """Cache ``doc`` under ``key``; failures are ignored (the cache is an optimisation)."""
+    path = _entry(kind, key)
+    if path is None:
+        return
+    try:
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh)
+        os.replace(tmp, path)
+    except OSError:
+        pass
