@@ -55,6 +55,14 @@ def _parser():
     p.add_argument("--json", action="store_true",
                    help="print one JSON document on stdout and nothing else")
 
+    p = sub.add_parser("linear", help="python-control analysis of the loops and observers")
+    p.add_argument("--scenario", default="paper-nominal",
+                   help="built-in name or scenario TOML file (default paper-nominal)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key with a TOML value")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON document on stdout and nothing else")
+
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
     return parser
@@ -194,7 +202,7 @@ def _cmd_compare(args):
 
 
 def _cmd_check(args):
-    from .analysis.checks import all_hold, check
+    from .analysis.cached import all_hold, check
     from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
@@ -220,8 +228,41 @@ def _cmd_check(args):
     return 0 if all_hold(doc) else 1
 
 
+def _cmd_linear(args):
+    from .analysis.cached import linear_numbers
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    doc = linear_numbers(scenario)
+    if args.json:
+        print(json.dumps(doc, indent=2, sort_keys=True))
+        return 0
+    print(f"scenario {scenario.name}: loops at hover, broken at the plant input")
+    print(f"switching terms {doc['switching']}\n")
+    rows = []
+    for ch, by_ctrl in doc["loops"].items():
+        for name, m in by_ctrl.items():
+            pred = ", ".join(f"{v:.3g}@{w}" for w, v in m["predicted_error_amplitude"].items())
+            rows.append([ch, name, _fmt(m["gain_margin"], 3), _fmt(m["gain_margin_lower"], 3),
+                         _fmt(m["phase_margin_deg"], 3), _fmt(m["crossover_rad_s"], 3),
+                         _fmt(m["delay_margin_s"], 3), _fmt(m["bandwidth_rad_s"], 3),
+                         _fmt(m["peak_sensitivity"], 3), _fmt(m["rho_min"], 3),
+                         _fmt(m["rho_min_with_bias"], 3), pred or "-"])
+    print(_table(["channel", "controller", "GM", "GM_low", "PM[deg]", "w_c[rad/s]", "DM[s]",
+                  "BW[rad/s]", "Ms", "rho_min", "rho_min_bias", "error amp @ rad/s"], rows))
+    print()
+    for loop_name, o in doc["observer"].items():
+        poles = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in o["poles"])
+        res = ", ".join(f"{w} rad/s: {v:.3f}" for w, v in o["residual_at"].items())
+        print(f"{loop_name} observer: Dhat/D = {o['transfer_function']}; poles {poles}; "
+              f"-3 dB bandwidth {_fmt(o['bandwidth_rad_s'])} rad/s")
+        if res:
+            print(f"  uncompensated fraction |1 - G(jw)| of the scenario's disturbances: {res}")
+    return 0
+
+
 _COMMANDS = {"simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
-             "scenarios": _cmd_scenarios}
+             "linear": _cmd_linear, "scenarios": _cmd_scenarios}
 
 
 def main(argv=None):

@@ -11,7 +11,7 @@ import sympy as sp
 from scipy.integrate import quad, solve_ivp
 
 from ftcanalysis.analysis import lyapunov as ly
-from ftcanalysis.analysis.checks import check
+from ftcanalysis.analysis.cached import check
 from ftcanalysis.model import symbolic
 from ftcanalysis.model.dynamics import rhs
 from ftcanalysis.params import PAPER_ATTITUDE_OBSERVER, ObserverGains, SMCAttitudeGains

@@ -1,0 +1,72 @@
+"""Analysis results of a scenario, cached on disk as JSON (layer L6).
+
+The SymPy derivations and python-control interconnections cost seconds per process; their
+numbers for a scenario are cached keyed by the package's source hash and the whole scenario, so
+a repeated ``ftc check`` or ``ftc linear`` imports neither SymPy nor python-control.
+"""
+
+import json
+
+from .._cache import load_json, store_json
+
+__all__ = ["check", "linear_numbers", "all_hold"]
+
+
+def check(scenario, trace=None, use_cache=True):
+    """Conditions of :func:`ftcanalysis.analysis.lyapunov.check` for ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    trace : dict, optional
+        NDO-SMC traces of the scenario; the estimation-error bound then comes from them
+        (not cached).
+    use_cache : bool
+        Read and write the on-disk cache.
+
+    Returns
+    -------
+    dict
+        JSON-ready document (lists, dicts, floats; ``inf`` where a bound does not exist).
+    """
+    def compute():
+        from .lyapunov import check as evaluate
+
+        return evaluate(scenario, trace)
+
+    if trace is not None:
+        return _plain(compute())
+    return _cached("check", scenario, compute, use_cache)
+
+
+def linear_numbers(scenario, use_cache=True):
+    """The JSON document of ``ftc linear`` (``LinearAnalysis.numbers``) for ``scenario``."""
+    import warnings
+
+    def compute():
+        from .linear import linear_analysis
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # python-control's margin search on marginal loops
+            return linear_analysis(scenario).numbers
+
+    return _cached("linear", scenario, compute, use_cache)
+
+
+def _plain(doc):
+    return json.loads(json.dumps(doc, default=float))
+
+
+def _cached(kind, scenario, compute, use_cache):
+    key = {"scenario": scenario.to_dict()}
+    doc = load_json(kind, key) if use_cache else None
+    if doc is None:
+        doc = _plain(compute())
+        if use_cache:
+            store_json(kind, key, doc)
+    return doc
+
+
+def all_hold(doc):
+    """Whether every condition of a :func:`check` document holds."""
+    return all(c["holds"] for c in doc["conditions"])

@@ -1,0 +1,355 @@
+"""Linear analysis of the loops and observers at hover, with python-control (layer L6).
+
+1. The plant is a python-control ``nlsys`` on the numeric right-hand side, linearised at hover
+   with ``linearize``; the channels decouple there. x and y are driven through the cascade: the
+   virtual acceleration ``U_x`` becomes ``theta_d = U_x / g`` (allocation, small angles), the
+   command filter ``F(s) = omega^2 / (s^2 + 2 zeta omega s + omega^2)`` and an attitude loop
+   that tracks the filtered command exactly (both attitude laws have full reference
+   feed-forward); z and the attitude channels are driven directly. Each channel is
+   ``q'' = -a q' + rho U + d`` (in acceleration units) with the drag ``a`` read from ``linearize``.
+2. Controllers in regulation form (zero reference). The sliding-mode laws enter through their
+   linear part, the switching terms **dropped**: position ``U = a q' - (c + eta) q' - c eta q``
+   (a PD law, ``Kp = c eta``, ``Kd = c + eta``; error poles ``-c`` and ``-eta``); attitude
+   ``U = a q' - c q'`` (the double-power terms have zero slope at ``s = 0`` for ``alpha > 1`` and an
+   unbounded one for ``beta < 1``, so the linear part has no restoring term in the angle: a pole
+   at 0 that only the switching terms move). NDO-SMC adds the linearised observer
+   (``Dhat/D = R a1 w1 / (s^2 + R a2 w2 s + R a1 w1)`` for the stable sign), fed with the
+   commanded ``U``. PID: ``U = -kp q - kd q' - ki int q`` (anti-windup clamp inactive).
+3. The loop is broken at the plant input, ``L = -K P``: gain margins (upper and lower), phase
+   margin, crossovers, delay margin, closed-loop bandwidth (of ``L / (1 + L)``), peak sensitivity
+   and python-control's disk margin. ``rho_min`` is the smallest actuator effectiveness that
+   keeps the linear closed loop stable (eigenvalues; it equals the lower gain margin), and
+   ``rho_min_with_bias`` the smallest at which, in addition, the constant lumped disturbance the
+   scenario's bias and disturbances impose at hover stays within what the controller can supply
+   (PID: ``i_limit``; NDO-SMC: the observer's reachable range in the run's duration; SMC:
+   position unlimited, attitude until its ultimate error bound reaches the tilt limit).
+"""
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..controllers import CONTROLLERS
+from ..model.state import CHANNELS, N_STATES
+from ..observers import sign_coefficient
+from .hover import hover_disturbance
+
+__all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
+           "closed_loop", "loop_margins", "observer_tf", "linear_analysis", "LinearAnalysis",
+           "SWITCHING_TREATMENT", "ACTUATOR"]
+
+#: Which actuator's effectiveness ``rho_i`` acts on each channel (thrust for x, y and z).
+ACTUATOR = {"x": 0, "y": 0, "z": 0, "roll": 1, "pitch": 2, "yaw": 3}
+
+SWITCHING_TREATMENT = (
+    "dropped: position SMC enters as its PD part (c + eta) e' + c eta e, attitude SMC as c e' "
+    "(no restoring term: a closed-loop pole at 0 that only the switching terms move)")
+
+_STABLE_TOL = 1e-9
+_OMEGA = np.logspace(-3, 3, 2000)
+
+
+def _ct():
+    import control as ct
+
+    return ct
+
+
+def hover_plant(vehicle):
+    """The paper's model as a python-control ``nlsys``: inputs u1..u4, d1..d6; full state out."""
+    from ..model.dynamics import rhs
+
+    ct = _ct()
+
+    def update(t, x, u, params):
+        return rhs(x[None, :], u[None, :4], u[None, 4:], vehicle)[0]
+
+    return ct.nlsys(update, None, states=N_STATES, inputs=["u1", "u2", "u3", "u4"]
+                    + [f"d{i}" for i in range(1, 7)], outputs=N_STATES, name="quadcopter")
+
+
+def linearize_hover(vehicle):
+    """``StateSpace`` of the model linearised at hover (u1 = m g, level, at rest)."""
+    ueq = np.zeros(10)
+    ueq[0] = vehicle.mass * vehicle.g
+    return _ct().linearize(hover_plant(vehicle), np.zeros(N_STATES), ueq)
+
+
+def channel_plant(lin, ch, command_filter, vehicle):
+    """Plant of one channel: inputs ``u`` (b U, acceleration units) and ``d``; outputs q, q'.
+
+    Parameters
+    ----------
+    lin : StateSpace
+        From :func:`linearize_hover`.
+    ch : str
+        Channel name.
+    command_filter : CommandFilter
+    vehicle : VehicleParams
+    """
+    ct = _ct()
+    i = CHANNELS.index(ch)
+    A, B = np.asarray(lin.A), np.asarray(lin.B)
+    drag = -A[6 + i, 6 + i]
+    if ch in ("x", "y"):
+        # acceleration per rad of the driving angle (pitch for x, roll for y) from linearize;
+        # the allocation's small-angle command is U / (that gain), so the cascade is unity
+        w, z = command_filter.omega, command_filter.zeta
+        Ap = np.array([[0, 1, 0, 0], [0, -drag, 1, 0], [0, 0, 0, 1], [0, 0, -w * w, -2 * z * w]])
+        Bp = np.array([[0, 0], [0, 1], [0, 0], [w * w, 0]])
+        Cp = np.array([[1, 0, 0, 0], [0, 1, 0, 0]])
+    else:
+        gain = B[6 + i, 0] * vehicle.mass if ch == "z" else B[6 + i, i - 2] * (
+            vehicle.Ix, vehicle.Iy, vehicle.Iz)[i - 3]
+        Ap = np.array([[0, 1], [0, -drag]])
+        Bp = np.array([[0, 0], [gain, 1]])
+        Cp = np.eye(2)
+    return ct.ss(Ap, Bp, Cp, np.zeros((2, 2)), inputs=["u", "d"], outputs=["q", "v"],
+                 name=f"plant_{ch}")
+
+
+def _drag(ch, vehicle):
+    m = vehicle.mass
+    return {"x": vehicle.K1 / m, "y": vehicle.K2 / m, "z": vehicle.K3 / m,
+            "roll": vehicle.K4 / vehicle.Ix, "pitch": vehicle.K5 / vehicle.Iy,
+            "yaw": vehicle.K6 / vehicle.Iz}[ch]
+
+
+def controller(ch, name, scenario):
+    """Linear controller of one channel: inputs q, q'; output U (acceleration units)."""
+    ct = _ct()
+    specs = scenario.controllers
+    a = _drag(ch, scenario.vehicle)
+    position = ch in CHANNELS[:3]
+    if name == "pid":
+        g = specs.pid.position if position else specs.pid.attitude
+        return ct.ss([[0.0]], [[1.0, 0.0]], [[-g.ki]], [[-g.kp, -g.kd]], inputs=["q", "v"],
+                     outputs=["U"], name=f"pid_{ch}")
+    smc = specs.ndo_smc if name == "ndo-smc" else specs.smc
+    if position:
+        p = smc.position
+        static = np.array([[-p.c * p.eta, a - (p.c + p.eta)]])
+    else:
+        static = np.array([[0.0, a - smc.attitude.c]])
+    if name == "smc":
+        return ct.ss([], np.zeros((0, 2)), np.zeros((1, 0)), static, inputs=["q", "v"],
+                     outputs=["U"], name=f"smc_{ch}")
+    obs = specs.ndo_smc.observer
+    o = obs.position if position else obs.attitude
+    k, sigma = o.R * o.a1 * o.w1, sign_coefficient(obs.sign)
+    # xhat' = -a v + U + Dhat with U = static (q, v) - Dhat; Dhat' = k (v - xhat) + sigma R a2 w2 Dhat
+    Ak = np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]])
+    Bk = np.array([[static[0, 0], static[0, 1] - a], [0.0, k]])
+    return ct.ss(Ak, Bk, [[0.0, -1.0]], static, inputs=["q", "v"], outputs=["U"],
+                 states=["xhat", "Dhat"], name=f"ndo_smc_{ch}")
+
+
+def loop(plant, ctrl):
+    """Loop transfer function broken at the plant input, ``L = -K P_u`` (SISO ``StateSpace``)."""
+    ct = _ct()
+    KP = ct.interconnect([plant, ctrl], inputs=["u"], outputs=["U"], check_unused=False)
+    return -KP
+
+
+def closed_loop(plant, ctrl, rho=1.0):
+    """Closed loop with actuator effectiveness ``rho``: input d, outputs q and the error e = -q."""
+    ct = _ct()
+    act = ct.ss([], np.zeros((0, 1)), np.zeros((1, 0)), [[rho]], inputs=["U"], outputs=["u"],
+                name="actuator")
+    neg = ct.ss([], np.zeros((0, 1)), np.zeros((1, 0)), [[-1.0]], inputs=["q"], outputs=["e"],
+                name="error")
+    return ct.interconnect([plant, ctrl, act, neg], inputs=["d"], outputs=["q", "e"],
+                           check_unused=False)
+
+
+def _rho_min(plant, ctrl):
+    """Smallest rho in (0, 1] above which the closed loop is stable (eigenvalues, bisection).
+
+    The closed-loop matrix is affine in rho (the plant has no feed-through), so it is built
+    twice with python-control and interpolated.
+    """
+    a0 = np.asarray(closed_loop(plant, ctrl, 0.0).A)
+    a1 = np.asarray(closed_loop(plant, ctrl, 1.0).A)
+
+    def stable(rho):
+        return float(np.max(np.linalg.eigvals(a0 + rho * (a1 - a0)).real)) < _STABLE_TOL
+
+    if not stable(1.0):
+        return np.inf
+    grid = np.linspace(1.0, 1e-4, 400)
+    unstable = [r for r in grid if not stable(r)]
+    if not unstable:
+        return 0.0
+    lo, hi = unstable[0], unstable[0] + (grid[0] - grid[1])
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not stable(mid) else (lo, mid)
+    return float(hi)
+
+
+def loop_margins(L, plant, ctrl):
+    """Margins of a loop (dict of floats; ``inf`` / ``nan`` where one does not exist)."""
+    ct = _ct()
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=True)
+    gm, pm, wpc, wgc = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (gm, pm, wpc, wgc))
+    upper = [g for g in gm if g > 1]
+    lower = [g for g in gm if 0 < g < 1]
+    pm_min = float(np.min(pm)) if pm.size else np.inf
+    w_pm = float(wgc[np.argmin(pm)]) if pm.size else np.nan
+    # the sliding-mode loops hide a pole-zero pair at s = 0: work on the minimal form
+    T = ct.feedback(ct.ss2tf(L).minreal(), 1, sign=-1)
+    dc = float(np.abs(T.dcgain()))
+    bandwidth = float(ct.bandwidth(T)) if np.isfinite(dc) and dc > 0 else np.nan
+    resp = L(1j * _OMEGA)
+    peak = float(np.max(np.abs(1.0 / (1.0 + resp))))
+    try:
+        dm, dgm, dpm = ct.disk_margins(L, _OMEGA)
+        disk = {"disk_margin": float(dm), "disk_gain_margin": float(dgm),
+                "disk_phase_margin_deg": float(dpm)}
+    except Exception as exc:  # python-control raises on some marginal loops   # noqa: BLE001
+        disk = {"disk_margin": None, "disk_margin_error": str(exc)[:120]}
+    return {
+        "gain_margin": float(min(upper)) if upper else np.inf,
+        "gain_margin_lower": float(max(lower)) if lower else 0.0,
+        "phase_margin_deg": pm_min,
+        "crossover_rad_s": w_pm,
+        "phase_crossover_rad_s": [float(w) for w in wpc if np.isfinite(w)],
+        "delay_margin_s": float(np.deg2rad(pm_min) / w_pm) if w_pm > 0 else np.inf,
+        "bandwidth_rad_s": bandwidth,
+        "peak_sensitivity": peak,
+        "rho_min": _rho_min(plant, ctrl),
+        **disk,
+    }
+
+
+def observer_tf(gains, sign="stable"):
+    """``Dhat / D`` of the linearised observer, a python-control ``TransferFunction``."""
+    k = gains.R * gains.a1 * gains.w1
+    return _ct().tf([k], [1.0, -sign_coefficient(sign) * gains.R * gains.a2 * gains.w2, k])
+
+
+def _capacity(ch, name, scenario):
+    """Largest constant lumped disturbance (|D|) the controller can supply at hover."""
+    from .lyapunov import reachable_range
+
+    specs = scenario.controllers
+    position = ch in CHANNELS[:3]
+    if name == "pid":
+        return (specs.pid.position if position else specs.pid.attitude).i_limit
+    if name == "ndo-smc":
+        obs = specs.ndo_smc.observer
+        return reachable_range(scenario.duration, obs.position if position else obs.attitude)
+    if position:
+        return np.inf
+    a = specs.smc.attitude
+    r = a.c * scenario.divergence.tilt
+    return a.k1 * r ** a.alpha + a.k2 * r ** a.beta
+
+
+def _rho_min_with_bias(ch, name, scenario, rho_min):
+    capacity = _capacity(ch, name, scenario)
+    idx = ACTUATOR[ch]
+
+    def fits(rho):
+        faults = scenario.faults
+        values = list(faults.rho)
+        values[idx] = rho
+        s = replace(scenario, faults=replace(faults, rho=tuple(values)))
+        return abs(hover_disturbance(s)["constant"][ch]) <= capacity
+
+    lo = max(rho_min, 1e-6)
+    if not np.isfinite(lo) or not fits(1.0):
+        return np.inf
+    if fits(lo):
+        return float(rho_min)
+    hi = 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not fits(mid) else (lo, mid)
+    return hi
+
+
+def _frequencies(scenario, channels):
+    return sorted({float(d.omega) for d in scenario.disturbances
+                   if d.channel in channels and d.kind in ("sine", "cosine") and d.omega > 0})
+
+
+@dataclass
+class LinearAnalysis:
+    """python-control objects and numbers of :func:`linear_analysis`.
+
+    Attributes
+    ----------
+    linearization : StateSpace
+        The full model at hover (12 states; inputs u1..u4, d1..d6).
+    plants, controllers, loops, closed_loops : dict
+        ``[channel]`` / ``[channel][controller]`` python-control systems.
+    observers : dict
+        ``"position"`` / ``"attitude"`` -> ``TransferFunction`` ``Dhat / D``.
+    numbers : dict
+        The JSON document of ``ftc linear``.
+    """
+
+    linearization: object
+    plants: dict = field(default_factory=dict)
+    controllers: dict = field(default_factory=dict)
+    loops: dict = field(default_factory=dict)
+    closed_loops: dict = field(default_factory=dict)
+    observers: dict = field(default_factory=dict)
+    numbers: dict = field(default_factory=dict)
+
+
+def linear_analysis(scenario, controllers=tuple(CONTROLLERS)):
+    """Linear analysis of every channel and controller of a scenario at hover.
+
+    Returns
+    -------
+    LinearAnalysis
+    """
+    lin = linearize_hover(scenario.vehicle)
+    out = LinearAnalysis(linearization=lin)
+    loops_doc = {}
+    for ch in CHANNELS:
+        plant = channel_plant(lin, ch, scenario.command_filter, scenario.vehicle)
+        out.plants[ch] = plant
+        out.controllers[ch], out.loops[ch], out.closed_loops[ch] = {}, {}, {}
+        loops_doc[ch] = {}
+        freqs = _frequencies(scenario, (ch,))
+        amps = {}
+        for d in scenario.disturbances:
+            if d.channel == ch and d.kind in ("sine", "cosine") and d.omega > 0:
+                amps[float(d.omega)] = amps.get(float(d.omega), 0.0) + abs(d.amplitude)
+        for name in controllers:
+            K = controller(ch, name, scenario)
+            L = loop(plant, K)
+            cl = closed_loop(plant, K)
+            out.controllers[ch][name], out.loops[ch][name] = K, L
+            out.closed_loops[ch][name] = cl
+            doc = loop_margins(L, plant, K)
+            doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
+            e_of_d = cl[1, 0]
+            gains = {w: float(np.abs(e_of_d(1j * w))) for w in freqs}
+            doc["disturbance_gain"] = {f"{w:g}": g for w, g in gains.items()}
+            doc["predicted_error_amplitude"] = {f"{w:g}": gains[w] * amps[w] for w in freqs}
+            loops_doc[ch][name] = doc
+    obs = scenario.controllers.ndo_smc.observer
+    obs_doc = {}
+    for loop_name, gains, chans in (("position", obs.position, CHANNELS[:3]),
+                                    ("attitude", obs.attitude, CHANNELS[3:])):
+        G = observer_tf(gains, obs.sign)
+        out.observers[loop_name] = G
+        poles = sorted(G.poles(), key=lambda p: -p.real)
+        stable = all(p.real < 0 for p in poles)
+        obs_doc[loop_name] = {
+            "poles": [[float(p.real), float(p.imag)] for p in poles],
+            "stable": bool(stable),
+            "transfer_function": f"{gains.R * gains.a1 * gains.w1:g} / (s^2 + "
+                                 f"{-sign_coefficient(obs.sign) * gains.R * gains.a2 * gains.w2:g}"
+                                 f" s + {gains.R * gains.a1 * gains.w1:g})",
+            "bandwidth_rad_s": float(_ct().bandwidth(G)) if stable else None,
+            "residual_at": {f"{w:g}": float(np.abs(1 - G(1j * w)))
+                            for w in _frequencies(scenario, chans)},
+        }
+    out.numbers = {"scenario": scenario.name, "switching": SWITCHING_TREATMENT,
+                   "loops": loops_doc, "observer": obs_doc, "observer_sign": obs.sign}
+    return out

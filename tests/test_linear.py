@@ -1,0 +1,159 @@
+"""Linear analysis against hand calculations, SymPy and the nonlinear simulator."""
+
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.optimize import brentq
+
+from ftcanalysis.analysis import linear as la
+from ftcanalysis.analysis.cached import linear_numbers
+from ftcanalysis.model import symbolic
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulate import compare, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+HOVER = ["trajectory.kind='hover'", "trajectory.position=[0.0, 0.0, 0.0]"]
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return load_scenario("paper-nominal")
+
+
+@pytest.fixture(scope="module")
+def analysis(nominal):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return la.linear_analysis(nominal)
+
+
+def test_linearize_matches_the_sympy_jacobian(nominal):
+    lin = la.linearize_hover(nominal.vehicle)
+    S = symbolic.symbols()
+    states = list(S["pos"]) + list(S["ang"]) + list(S["vel"]) + list(S["rates"])
+    inputs = list(S["u"]) + list(S["d"])
+    f = sp.Matrix(list(S["vel"]) + list(S["rates"]) + list(symbolic.derive()))
+    v = nominal.vehicle
+    at = {**{x: 0 for x in states}, S["u"][0]: v.mass * v.g, **{u: 0 for u in inputs[1:]},
+          S["m"]: v.mass, S["g"]: v.g, S["I"][0]: v.Ix, S["I"][1]: v.Iy, S["I"][2]: v.Iz,
+          **{k: getattr(v, f"K{i + 1}") for i, k in enumerate(S["K"])}}
+    A = np.array(f.jacobian(states).subs(at), dtype=float)
+    B = np.array(f.jacobian(inputs).subs(at), dtype=float)
+    # python-control's linearize uses forward differences (step 1e-6): error ~ 1e-6 * g
+    np.testing.assert_allclose(lin.A, A, atol=2e-5)
+    np.testing.assert_allclose(lin.B, B, atol=2e-5)
+
+
+def test_smc_position_linear_part_is_pd_with_poles_c_and_eta(nominal, analysis):
+    g = nominal.controllers.smc.position
+    K = analysis.controllers["z"]["smc"]
+    a = nominal.vehicle.K3 / nominal.vehicle.mass
+    # U = a q' - Kd q' - Kp q with Kp = c eta, Kd = c + eta (the drift a is compensated)
+    np.testing.assert_allclose(np.asarray(K.D), [[-g.c * g.eta, a - (g.c + g.eta)]])
+    poles = np.sort(analysis.closed_loops["z"]["smc"].poles().real)
+    np.testing.assert_allclose(poles, [-1.5, -1.2], atol=1e-12)
+
+
+def test_observer_poles_and_bandwidth(analysis):
+    obs = json.loads(json.dumps(analysis.numbers["observer"], default=float))
+    np.testing.assert_allclose([p[0] for p in obs["position"]["poles"]], [-1.0557, -18.944],
+                               atol=1e-3)
+    np.testing.assert_allclose([p[0] for p in obs["attitude"]["poles"]], [-1.0233, -43.977],
+                               atol=1e-3)
+    for name, (k, c1) in {"position": (20.0, 20.0), "attitude": (45.0, 45.0)}.items():
+        mag = lambda w: abs(k / ((1j * w) ** 2 + c1 * 1j * w + k))  # noqa: E731
+        w3 = brentq(lambda w: mag(w) - 10 ** (-3 / 20), 1e-3, 100)   # numerical -3 dB crossing
+        assert obs[name]["bandwidth_rad_s"] == pytest.approx(w3, rel=1e-6)
+
+
+def test_pid_z_margins_against_a_hand_calculation(nominal, analysis):
+    """L(s) = (kd s^2 + kp s + ki) / (s^2 (s + a)); closed loop with effectiveness rho:
+    s^3 + (a + rho kd) s^2 + rho kp s + rho ki, stable (Routh) iff rho > (ki / kp - a) / kd."""
+    g = nominal.controllers.pid.position
+    a = nominal.vehicle.K3 / nominal.vehicle.mass
+    m = analysis.numbers["loops"]["z"]["pid"]
+    rho = (g.ki / g.kp - a) / g.kd
+    assert m["rho_min"] == pytest.approx(rho, rel=1e-6)
+    assert m["gain_margin_lower"] == pytest.approx(rho, rel=1e-6)
+    assert m["gain_margin"] == np.inf
+    L = lambda w: (g.kd * (1j * w) ** 2 + g.kp * 1j * w + g.ki) / ((1j * w) ** 2 * (1j * w + a))  # noqa: E731,E501
+    wc = brentq(lambda w: abs(L(w)) - 1, 0.1, 100)
+    pm = 180 + np.degrees(np.angle(L(wc)))
+    assert m["crossover_rad_s"] == pytest.approx(wc, rel=1e-6)
+    assert m["phase_margin_deg"] == pytest.approx(pm, rel=1e-6)
+    assert m["delay_margin_s"] == pytest.approx(np.radians(pm) / wc, rel=1e-6)
+
+
+def test_printed_observer_sign_makes_the_ndo_loop_unstable(nominal):
+    s = load_scenario("paper-nominal", ["controllers.ndo-smc.observer.sign='printed'"])
+    doc = linear_numbers(s, use_cache=False)
+    assert doc["observer"]["attitude"]["stable"] is False
+    assert doc["loops"]["roll"]["ndo-smc"]["rho_min"] == np.inf   # unstable already at rho = 1
+
+
+def test_predicted_sinusoidal_error_matches_the_simulator():
+    """PID, hover, small sinusoids on z, x and roll: steady-state error amplitudes of the
+    nonlinear simulation (last 30 s of 80 s) within 10 % of the linear prediction."""
+    dists = ("disturbances=[{channel='z', kind='sine', amplitude=0.05, omega=0.4}, "
+             "{channel='x', kind='sine', amplitude=0.05, omega=0.5}, "
+             "{channel='roll', kind='sine', amplitude=0.05, omega=0.6}]")
+    s = load_scenario("paper-nominal", HOVER + ["duration=80.0", dists])
+    doc = linear_numbers(s, use_cache=False)
+    tr = simulate(s, "pid", traces=True, trace_every=10).trace(0)
+    late = tr["t"] >= 50.0
+    for ch, w, err in (("z", "0.4", -tr["z"]), ("x", "0.5", -tr["x"]),
+                       ("roll", "0.6", tr["roll_cmd"] - tr["roll"])):
+        amp = (err[late].max() - err[late].min()) / 2
+        assert amp == pytest.approx(doc["loops"][ch]["pid"]["predicted_error_amplitude"][w],
+                                    rel=0.1), ch
+
+
+def test_simulator_loses_stability_near_rho_min():
+    """z under PID at hover (exactly linear there): stable 5 % above rho_min, unstable 5 %
+    below. The integrator clamp is lifted so that the equilibrium exists at rho ~ 0.16."""
+    sets = HOVER + ["controllers.pid.position.i_limit=200.0", "divergence.position_error=1e6",
+                    "duration=300.0"]
+    rho = linear_numbers(load_scenario("paper-nominal", sets),
+                         use_cache=False)["loops"]["z"]["pid"]["rho_min"]
+    runs = [load_scenario("paper-nominal", sets + [f"faults.rho[0]={rho * f}"])
+            for f in (1.05, 0.95)]
+    r = simulate(runs, "pid", traces=True, trace_every=100)
+    above, below = r.trace(0), r.trace(1)
+    early = (above["t"] >= 50) & (above["t"] < 100)
+    assert r.status[0] == "ok"
+    assert np.abs(above["z"][-500:]).max() < 0.5 * np.abs(above["z"][early]).max()
+    grow = np.abs(below["z"])
+    assert r.status[1] != "ok" or grow[-500:].max() > 2 * grow[early].max()
+
+
+def test_ftc_linear_json_and_bad_input():
+    p = subprocess.run([sys.executable, str(ROOT / "cli.py"), "linear", "--scenario",
+                        "paper-fault", "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    keys = {"gain_margin", "gain_margin_lower", "phase_margin_deg", "crossover_rad_s",
+            "delay_margin_s", "bandwidth_rad_s", "peak_sensitivity", "rho_min"}
+    for ch in ("x", "y", "z", "roll", "pitch", "yaw"):
+        for c in ("pid", "smc", "ndo-smc"):
+            assert keys <= set(doc["loops"][ch][c])
+    for loop in ("position", "attitude"):
+        assert {"poles", "bandwidth_rad_s", "residual_at"} <= set(doc["observer"][loop])
+    assert set(doc["observer"]["attitude"]["residual_at"]) == {"0.5", "0.6", "0.7"}
+    bad = subprocess.run([sys.executable, str(ROOT / "cli.py"), "linear", "--scenario",
+                          "nope.toml"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope.toml" in bad.stderr
+
+
+def test_help_does_not_import_python_control():
+    code = ("import sys; from ftcanalysis.cli import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "assert 'control' not in sys.modules and 'sympy' not in sys.modules\n"
+            "assert 'numba' not in sys.modules")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
