@@ -239,3 +239,53 @@ def set_key(data, tokens, value):
 def get_key(data, tokens):
     """Value at a parsed key path (``KeyError`` when absent)."""
     return _step(_walk(data, tokens, create=False), tokens[-1], create=False)
+
+
+_BARE = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+
+def _toml_key(key):
+    return key if _BARE.match(key) else json_string(key)
+
+
+def json_string(text):
+    """A TOML basic string (JSON's escapes are valid TOML)."""
+    import json
+
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json_string(v)
+    if isinstance(v, float):
+        return "inf" if v == math.inf else "-inf" if v == -math.inf else "nan" if v != v \
+            else repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def to_toml(data, prefix=""):
+    """TOML text of a nested dict of scalars, arrays, tables and arrays of tables."""
+    lines, tables, arrays = [], [], []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            arrays.append((key, value))
+        else:
+            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    out = "\n".join(lines)
+    for key, value in tables:
+        name = f"{prefix}{_toml_key(key)}"
+        body = to_toml(value, name + ".")
+        header = f"[{name}]"
+        out += ("\n\n" if out else "") + header + ("\n" + body if body else "")
+    for key, items in arrays:
+        name = f"{prefix}{_toml_key(key)}"
+        for item in items:
+            out += ("\n\n" if out else "") + f"[[{name}]]\n" + to_toml(item, name + ".")
+    return out

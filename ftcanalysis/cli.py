@@ -6,8 +6,9 @@ Heavy modules (numba kernels) are imported only by the commands that need them.
 """
 
 import argparse
-import json
 import sys
+
+from ._jsonio import dumps
 
 __all__ = ["main"]
 
@@ -29,6 +30,15 @@ def _add_common(p, json_help="print one JSON document on stdout and nothing else
 def _parser():
     parser = _Parser(prog="ftc", description="Analyse fault-tolerant quadcopter controllers.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("report", help="the whole paper study as one self-contained HTML page")
+    p.add_argument("--scenario", action="append", dest="scenarios", metavar="S",
+                   help="built-in name or scenario TOML file (repeatable; default: the paper "
+                        "study)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default reports/paper)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key in every scenario")
 
     p = sub.add_parser("simulate", help="one scenario, one controller")
     p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
@@ -147,8 +157,7 @@ def _cmd_scenarios(args):
     from .scenarios import BUILTINS
 
     if args.json:
-        print(json.dumps([{"name": k, "description": v[0]} for k, v in BUILTINS.items()],
-                         indent=2))
+        print(dumps([{"name": k, "description": v[0]} for k, v in BUILTINS.items()]), end="")
     else:
         width = max(map(len, BUILTINS))
         for name, (description, _) in BUILTINS.items():
@@ -178,7 +187,7 @@ def _cmd_simulate(args):
         except OSError as exc:
             raise ConfigError([f"{args.out}: cannot write output ({exc.strerror})"]) from None
     if args.json:
-        print(json.dumps(doc, indent=2, sort_keys=True))
+        print(dumps(doc), end="")
     else:
         _print_runs([doc], f"scenario {scenario.name}: {scenario.description}")
         if args.out:
@@ -195,7 +204,7 @@ def _cmd_compare(args):
     result = compare(scenario, controllers, traces=False)
     runs = [result.run_json(i) for i in range(len(result))]
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "runs": runs}, indent=2, sort_keys=True))
+        print(dumps({"scenario": scenario.name, "runs": runs}), end="")
     else:
         _print_runs(runs, f"scenario {scenario.name}: {scenario.description}")
     return 1 if args.strict and any(r["status"] != "ok" for r in runs) else 0
@@ -213,7 +222,7 @@ def _cmd_check(args):
         trace = simulate(scenario, "ndo-smc", traces=True, trace_every=1).trace(0)
     doc = check(scenario, trace)
     if args.json:
-        print(json.dumps(doc, indent=2, sort_keys=True))
+        print(dumps(doc), end="")
     else:
         print(f"scenario {scenario.name}: conditions of the NDO-SMC design "
               f"(observer sign: {doc['observer']['sign']})\n")
@@ -235,7 +244,7 @@ def _cmd_linear(args):
     scenario = load_scenario(args.scenario, args.overrides)
     doc = linear_numbers(scenario)
     if args.json:
-        print(json.dumps(doc, indent=2, sort_keys=True))
+        print(dumps(doc), end="")
         return 0
     print(f"scenario {scenario.name}: loops at hover, broken at the plant input")
     print(f"switching terms {doc['switching']}\n")
@@ -261,7 +270,49 @@ def _cmd_linear(args):
     return 0
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
+def _cmd_report(args):
+    import os
+    import time
+
+    from .report import DEFAULT_SCENARIOS, render_report, run_study, summary_rows
+    from .scenarios import load_scenario
+
+    names = args.scenarios or list(DEFAULT_SCENARIOS)
+    scenarios, problems = [], []
+    for name in names:
+        try:
+            scenarios.append(load_scenario(name, args.overrides))
+        except Exception as exc:  # collect every scenario's problems before stopping
+            from ._config import ConfigError
+
+            if not isinstance(exc, ConfigError):
+                raise
+            problems += exc.problems
+    if problems:
+        from ._config import ConfigError
+
+        raise ConfigError(problems)
+    out = args.out or os.path.join("reports", "paper")
+
+    def say(message):
+        print(f"ftc report: {message}", file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    study = run_study(scenarios, progress=say)
+    try:
+        written = render_report(study, out, progress=say)
+    except OSError as exc:
+        from ._config import ConfigError
+
+        raise ConfigError([f"{out}: cannot write the report ({exc.strerror})"]) from None
+    rows = [[r[0], r[1], r[2], _fmt(r[3]), _fmt(r[4]), r[8]] for r in summary_rows(study)]
+    print(_table(["scenario", "controller", "status", "t_end[s]", "rmse_3d[m]", "note"], rows))
+    print(f"\nwrote {written['index']} and {written['metrics']} "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+_COMMANDS = {"report": _cmd_report, "simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
              "linear": _cmd_linear, "scenarios": _cmd_scenarios}
 
 

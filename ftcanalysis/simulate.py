@@ -11,7 +11,6 @@ passes the tilt limit, or its position is farther from the reference than the bo
 grow with duration); traces are recorded only when asked for.
 """
 
-import json
 import os
 import tempfile
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import cached_njit, njit
+from ._jsonio import dumps
 from .controllers import CONTROLLERS, pack_gains
 from .controllers.cascade import (N_COUT, N_CSTATE, N_WORK, OUT_BU, OUT_CMD, OUT_DHAT, OUT_S,
                                   OUT_U, control_step)
@@ -235,6 +235,9 @@ def write_atomic(path, text):
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -243,8 +246,8 @@ def write_atomic(path, text):
 
 
 def write_json(path, doc):
-    """Write a JSON document atomically (sorted keys, two-space indent)."""
-    write_atomic(path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    """Write a JSON document atomically (strict JSON, sorted keys, two-space indent)."""
+    write_atomic(path, dumps(doc))
 
 
 def _pack(scenarios, controllers):

@@ -35,7 +35,7 @@ from ..observers import sign_coefficient
 from .hover import hover_disturbance
 
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
-           "closed_loop", "loop_margins", "observer_tf", "linear_analysis", "LinearAnalysis",
+           "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis", "LinearAnalysis",
            "SWITCHING_TREATMENT", "ACTUATOR"]
 
 #: Which actuator's effectiveness ``rho_i`` acts on each channel (thrust for x, y and z).
@@ -46,7 +46,7 @@ SWITCHING_TREATMENT = (
     "(no restoring term: a closed-loop pole at 0 that only the switching terms move)")
 
 _STABLE_TOL = 1e-9
-_OMEGA = np.logspace(-3, 3, 2000)
+_OMEGA = np.logspace(-3, 3, 1200)
 
 
 def _ct():
@@ -197,10 +197,11 @@ def loop_margins(L, plant, ctrl):
     pm_min = float(np.min(pm)) if pm.size else np.inf
     w_pm = float(wgc[np.argmin(pm)]) if pm.size else np.nan
     # the sliding-mode loops hide a pole-zero pair at s = 0: work on the minimal form
-    T = ct.feedback(ct.ss2tf(L).minreal(), 1, sign=-1)
+    Lt = ct.ss2tf(L).minreal()
+    T = ct.feedback(Lt, 1, sign=-1)
     dc = float(np.abs(T.dcgain()))
     bandwidth = float(ct.bandwidth(T)) if np.isfinite(dc) and dc > 0 else np.nan
-    resp = L(1j * _OMEGA)
+    resp = Lt(1j * _OMEGA)
     peak = float(np.max(np.abs(1.0 / (1.0 + resp))))
     try:
         dm, dgm, dpm = ct.disk_margins(L, _OMEGA)
@@ -226,6 +227,19 @@ def observer_tf(gains, sign="stable"):
     """``Dhat / D`` of the linearised observer, a python-control ``TransferFunction``."""
     k = gains.R * gains.a1 * gains.w1
     return _ct().tf([k], [1.0, -sign_coefficient(sign) * gains.R * gains.a2 * gains.w2, k])
+
+
+def bode(system, omega):
+    """Magnitude (dB) and phase (deg, unwrapped) of a SISO system on ``omega`` (rad/s)."""
+    resp = _ct().frequency_response(system, omega)
+    mag = np.asarray(resp.magnitude).reshape(-1)
+    phase = np.degrees(np.unwrap(np.asarray(resp.phase).reshape(-1)))
+    # shift by whole turns so that the phase at the gain crossover (or at the highest frequency)
+    # lies in (-360, 0], where margins are read
+    cross = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
+    ref = phase[cross[-1]] if cross.size else phase[-1]
+    phase = phase - 360.0 * np.ceil(ref / 360.0)
+    return 20 * np.log10(np.maximum(mag, 1e-300)), phase
 
 
 def _capacity(ch, name, scenario):

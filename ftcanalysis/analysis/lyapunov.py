@@ -305,6 +305,7 @@ def check(scenario, trace=None):
 
     return {
         "scenario": scenario.name,
+        "identities": _identities(),
         "conditions": conditions,
         "observer": observer,
         "position_smc": {"V_dot": str(pl["V_dot"]), "eps": pos.eps, "eps_required": eps_required,
@@ -315,6 +316,23 @@ def check(scenario, trace=None):
                          "r_star": float(al["r_star"].subs(sym)), "ultimate_bounds": bounds},
         "required": {"constant": req["constant"], "amplitude": req["amplitude"]},
     }
+
+
+@functools.lru_cache(maxsize=None)
+def _identities():
+    """The derived identities, as text and MathML, for reports."""
+    P, A, L = position_loop(), attitude_loop(), observer_linearisation()
+    Vdot = sp.Symbol("Vdot")
+    items = (
+        ("position loop, V = s^2/2", sp.Eq(Vdot, P["V_dot"])),
+        ("attitude loop, V = s^2/2", sp.Eq(Vdot, A["V_dot"])),
+        ("largest M with V' <= -M V", sp.Eq(sp.Symbol("M"), A["M"])),
+        ("reaching time bound", sp.LessThan(sp.Symbol("T"), A["reaching_time"])),
+        ("observer characteristic polynomial", sp.Eq(L["poly"], 0)),
+        ("least time to reach D (a1 = a2)", sp.Eq(sp.Symbol("T_D"), reach_time_expr()["T"])),
+    )
+    return [{"name": name, "expression": str(e), "latex": _tex(e), "mathml": _mathml(e)}
+            for name, e in items]
 
 
 def _estimation_error_bounds(scenario, req, reach, trace):

@@ -9,7 +9,7 @@ the batch form for notebooks and tests.
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import cached_njit, njit
 from ..params import PAPER_VEHICLE, VehicleParams
 from .state import N_CHANNELS, N_INPUTS, N_STATES
 
@@ -76,7 +76,7 @@ def plant_rhs(x, u, d, veh, out):
         out[i] = x[i + 6]
 
 
-@njit
+@cached_njit()
 def _rhs_batch(x, u, d, veh, out):
     for i in range(x.shape[0]):
         plant_rhs(x[i], u[i], d[i], veh[i], out[i])

@@ -1,0 +1,39 @@
+"""Wall time of the default report, by stage (symbolic, linear, simulation, plotting, rendering).
+
+The analyses run without the on-disk cache (their full cost); the compiled simulator is loaded
+(and compiled if needed) before the clock starts.
+
+Usage: ``python bench/report.py [--out DIR]``
+"""
+
+import argparse
+import tempfile
+import time
+
+from ftcanalysis.report import DEFAULT_SCENARIOS, render_report, run_study
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulate import simulate
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    scenarios = [load_scenario(n) for n in DEFAULT_SCENARIOS]
+    simulate(load_scenario("paper-nominal", ["duration=0.1"]), "pid")   # load the kernel
+    t0 = time.perf_counter()
+    study = run_study(scenarios, use_cache=False)
+    out = args.out or tempfile.mkdtemp(prefix="ftc-report-bench-")
+    written = render_report(study, out)
+    total = time.perf_counter() - t0
+    t = written["timings"]
+    print(f"default report ({len(scenarios)} scenarios x 3 controllers), caches off")
+    print(f"{'stage':<12} {'wall[s]':>8}  {'share':>6}")
+    for stage in ("symbolic", "linear", "simulation", "plotting", "rendering"):
+        print(f"{stage:<12} {t[stage]:>8.2f}  {t[stage] / total:>6.1%}")
+    print(f"{'total':<12} {total:>8.2f}")
+    print(f"page: {written['index']}")
+
+
+if __name__ == "__main__":
+    main()

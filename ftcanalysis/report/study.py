@@ -1,0 +1,114 @@
+"""The paper study: every scenario under every controller, with the analyses (layer L8).
+
+:func:`run_study` runs the numerics of a report and times each stage; the rendering is in
+:mod:`ftcanalysis.report.render`.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..analysis.cached import check, linear_numbers
+from ..controllers import CONTROLLERS
+from ..simulate import compare
+
+__all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "BODE_CHANNELS"]
+
+#: ``ftc report`` with no --scenario: the paper's two cases and the shipped readings.
+DEFAULT_SCENARIOS = ("paper-nominal", "paper-fault", "paper-fault-accel", "paper-fault-printed",
+                     "step-nominal")
+#: Channels whose loops get Bode plots.
+BODE_CHANNELS = ("x", "z", "roll")
+TRACE_EVERY = 10
+
+
+@dataclass
+class Study:
+    """Everything a report shows.
+
+    Attributes
+    ----------
+    scenarios : list of Scenario
+    results : list of SimResult
+        ``results[i]`` is scenario ``i`` under :data:`CONTROLLERS`, with traces.
+    checks, linear : list of dict
+        ``ftc check`` and ``ftc linear`` documents per scenario.
+    bode : dict
+        Frequency responses of the first scenario: ``loops[channel][controller]`` and
+        ``observer[loop]`` -> ``(omega, magnitude dB, phase deg)``.
+    timings : dict
+        Wall time (s) per stage.
+    """
+
+    scenarios: list
+    results: list = field(default_factory=list)
+    checks: list = field(default_factory=list)
+    linear: list = field(default_factory=list)
+    bode: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+    def runs(self, i):
+        """JSON documents of scenario ``i``'s runs (as ``ftc compare --json`` prints them)."""
+        r = self.results[i]
+        return [r.run_json(k) for k in range(len(r))]
+
+
+def _bode(scenario):
+    import warnings
+
+    from ..analysis import linear as la
+
+    omega = np.logspace(-2, 3, 400)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lin = la.linear_analysis(scenario)
+    loops = {ch: {name: (omega, *la.bode(lin.loops[ch][name], omega)) for name in CONTROLLERS}
+             for ch in BODE_CHANNELS}
+    observers = {name: (omega, *la.bode(G, omega)) for name, G in lin.observers.items()
+                 if all(p.real < 0 for p in G.poles())}
+    return {"loops": loops, "observer": observers}
+
+
+def run_study(scenarios, progress=None, use_cache=True):
+    """Simulate, check and linearise every scenario.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+    progress : callable, optional
+        ``progress(message)`` is called before each step.
+    use_cache : bool
+        Read and write the on-disk cache of the symbolic and linear analyses.
+
+    Returns
+    -------
+    Study
+    """
+    say = progress or (lambda message: None)
+    study = Study(scenarios=list(scenarios))
+    n = len(study.scenarios)
+    clock = time.perf_counter
+    t = {"simulation": 0.0, "symbolic": 0.0, "linear": 0.0}
+    for i, s in enumerate(study.scenarios):
+        say(f"[{i + 1}/{n}] {s.name}: simulating {', '.join(CONTROLLERS)}")
+        t0 = clock()
+        study.results.append(compare(s, tuple(CONTROLLERS), traces=True,
+                                     trace_every=TRACE_EVERY))
+        t1 = clock()
+        say(f"[{i + 1}/{n}] {s.name}: symbolic conditions")
+        study.checks.append(check(s, use_cache=use_cache))
+        t2 = clock()
+        say(f"[{i + 1}/{n}] {s.name}: linear analysis")
+        study.linear.append(linear_numbers(s, use_cache=use_cache))
+        t3 = clock()
+        t["simulation"] += t1 - t0
+        t["symbolic"] += t2 - t1
+        t["linear"] += t3 - t2
+    if study.scenarios:
+        say("Bode plots")
+        t0 = clock()
+        study.bode = _bode(study.scenarios[0])
+        t["linear"] += clock() - t0
+    study.timings = t
+    return study
