@@ -201,8 +201,9 @@ def parse_key(text):
 
 def _walk(data, tokens, create):
     node = data
-    for tok in tokens[:-1]:
-        node = _step(node, tok, create)
+    for tok, following in zip(tokens[:-1], tokens[1:]):
+        # a missing table may be created; a missing array may not
+        node = _step(node, tok, create and not isinstance(following, int))
     return node
 
 
@@ -217,7 +218,7 @@ def _step(node, tok, create):
         raise KeyError("not a table")
     if tok not in node:
         if not create:
-            raise KeyError("no such key")
+            raise KeyError(f"unknown key '{tok}'" + _suggest(tok, node))
         node[tok] = {}
     return node[tok]
 

@@ -40,6 +40,22 @@ def _parser():
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key in every scenario")
 
+    p = sub.add_parser("sweep", help="batch comparison over a fault grid or Monte-Carlo seeds")
+    p.add_argument("file", metavar="FILE.toml", help="sweep file")
+    p.add_argument("--out", metavar="DIR", help="output folder (default reports/sweeps/NAME)")
+    p.add_argument("--executor", choices=("local", "process", "dask"), default="process",
+                   help="local: this process, one core; process (default): one worker per "
+                        "core; dask: a distributed cluster")
+    p.add_argument("--scheduler", metavar="ADDR", help="dask scheduler address (tcp://host:8786)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: cores)")
+    p.add_argument("--chunk-size", type=int, default=64, metavar="N",
+                   help="runs per simulator call (default 64)")
+    p.add_argument("--resume", action="store_true", help="finish the sweep already in DIR")
+    p.add_argument("--force", action="store_true", help="delete the results in DIR and start again")
+    p.add_argument("--format", choices=("table", "csv", "json"), default="table",
+                   help="what to print at the end: the summary table, every row as CSV, or "
+                        "the summary as JSON")
+
     p = sub.add_parser("simulate", help="one scenario, one controller")
     p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
     p.add_argument("--controller", required=True, help="pid | smc | ndo-smc")
@@ -312,7 +328,54 @@ def _cmd_report(args):
     return 0
 
 
-_COMMANDS = {"report": _cmd_report, "simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
+def _cmd_sweep(args):
+    import os
+
+    from ._config import ConfigError
+    from .batch import load_sweep, run_sweep
+    from .batch.store import StoreError
+
+    problems = []
+    if args.resume and args.force:
+        problems.append("--resume, --force: choose one")
+    for flag, value in (("--workers", args.workers), ("--chunk-size", args.chunk_size)):
+        if value is not None and value < 1:
+            problems.append(f"{flag}: must be >= 1 (got {value})")
+    if args.scheduler and args.executor != "dask":
+        problems.append("--scheduler: only with --executor dask")
+    if problems:
+        raise ConfigError(problems)
+    spec = load_sweep(args.file)
+    out = args.out or os.path.join("reports", "sweeps", spec.name)
+    try:
+        outcome = run_sweep(spec, out, executor=args.executor, workers=args.workers,
+                            scheduler=args.scheduler, resume=args.resume, force=args.force,
+                            chunk_size=args.chunk_size)
+    except StoreError as exc:
+        raise ConfigError([str(exc)]) from None
+    if args.format == "csv":
+        with open(outcome.csv, encoding="utf-8") as fh:
+            sys.stdout.write(fh.read())
+        return 0
+    if args.format == "json":
+        print(dumps(outcome.summary), end="")
+        return 0
+    s = outcome.summary
+    rows = [[c, d["runs"], d["diverged"], d["failed"], _fmt(d["failure_rate"], 3),
+             _fmt(d["rmse_mean"]), _fmt(d["rmse_median"]), _fmt(d["rmse_cvar95"])]
+            for c, d in s["controllers"].items()]
+    print(f"sweep {spec.name}: {outcome.total} runs ({outcome.ran} run now), failure threshold "
+          f"{spec.failure_threshold} m\n")
+    print(_table(["controller", "runs", "diverged", "failed", "failure_rate", "rmse_mean[m]",
+                  "rmse_median[m]", "rmse_cvar95[m]"], rows))
+    for axis in s["axes"]:
+        env = ", ".join(f"{c} from {_fmt(v)}" for c, v in axis["envelope"].items())
+        print(f"\nno failure along {axis['key']} (up to its top value): {env}")
+    print(f"\nwrote {outcome.store}, {outcome.csv} and {outcome.html}")
+    return 0
+
+
+_COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
              "linear": _cmd_linear, "scenarios": _cmd_scenarios}
 
 

@@ -9,7 +9,7 @@ keys with TOML values (``faults.rho[1]=0.5``). Every problem is reported as one 
 import copy
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ._config import (ConfigError, build, check, format_value, get_key, merge, parse_key,
@@ -49,6 +49,7 @@ class Scenario:
     trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
     faults: FaultSpec = field(default_factory=FaultSpec)
     disturbances: tuple[Disturbance, ...] = ()
+    disturbance_scale: float = param(1.0, "", "factor on every disturbance amplitude", ge=0)
     controllers: ControllerSpecs = field(default_factory=ControllerSpecs)
     command_filter: CommandFilter = field(default_factory=CommandFilter)
     divergence: DivergenceLimits = field(default_factory=DivergenceLimits)
@@ -57,6 +58,14 @@ class Scenario:
     def n_steps(self):
         """Number of control steps, ``round(duration / dt)``."""
         return int(round(self.duration / self.dt))
+
+    @property
+    def scaled_disturbances(self):
+        """The disturbances with their amplitudes multiplied by ``disturbance_scale``."""
+        if self.disturbance_scale == 1.0:
+            return self.disturbances
+        return tuple(replace(d, amplitude=d.amplitude * self.disturbance_scale)
+                     for d in self.disturbances)
 
     def to_dict(self):
         """TOML-shaped dict of the whole scenario."""

@@ -252,7 +252,7 @@ def write_json(path, doc):
 
 def _pack(scenarios, controllers):
     n = len(scenarios)
-    tables = [terms(s.disturbances, s.seed) for s in scenarios]
+    tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
     n_terms = max(1, max(len(t) for t in tables))
     table = np.zeros((n, n_terms, N_TERM_FIELDS))
     table[:, :, 4] = np.inf   # padding rows never start

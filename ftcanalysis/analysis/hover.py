@@ -41,7 +41,7 @@ def hover_disturbance(scenario):
     bias = f.bias_input(v) * np.asarray(f.active, dtype=float)
     d_const = np.zeros(6)
     waves = {c: [] for c in CHANNELS}
-    for dist in scenario.disturbances:
+    for dist in scenario.scaled_disturbances:
         ch = CHANNEL_INDEX[dist.channel]
         if dist.kind in ("constant", "step"):
             d_const[ch] += dist.amplitude

@@ -330,7 +330,7 @@ def linear_analysis(scenario, controllers=tuple(CONTROLLERS)):
         loops_doc[ch] = {}
         freqs = _frequencies(scenario, (ch,))
         amps = {}
-        for d in scenario.disturbances:
+        for d in scenario.scaled_disturbances:
             if d.channel == ch and d.kind in ("sine", "cosine") and d.omega > 0:
                 amps[float(d.omega)] = amps.get(float(d.omega), 0.0) + abs(d.amplitude)
         for name in controllers:

@@ -19,7 +19,8 @@ from ..simulate import write_atomic
 from . import paper
 from .plots import bode_figures, scenario_figures
 
-__all__ = ["render_report", "metrics_document", "template_dir", "summary_rows"]
+__all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
+           "versions"]
 
 _LIBRARIES = ("numpy", "scipy", "numba", "sympy", "control", "jinja2", "matplotlib")
 _READINGS = (
@@ -208,6 +209,29 @@ def _mathml(inner):
                   f"{inner}</math>")
 
 
+def environment():
+    """The Jinja2 environment of the toolkit's pages (autoescape, StrictUndefined)."""
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir())),
+                             autoescape=True, undefined=jinja2.StrictUndefined,
+                             keep_trailing_newline=True)
+    env.filters["num"] = _fmt
+    env.filters["mathml"] = _mathml
+    return env
+
+
+def versions():
+    """Versions of the toolkit, Python and the libraries it stands on."""
+    out = {"ftcanalysis": __version__, "python": platform.python_version()}
+    for lib in _LIBRARIES:
+        try:
+            out[lib] = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            out[lib] = "not installed"
+    return out
+
+
 def render_report(study, out_dir, progress=None):
     """Render the study into ``out_dir/index.html`` and ``out_dir/metrics.json``.
 
@@ -216,7 +240,6 @@ def render_report(study, out_dir, progress=None):
     dict
         Paths written and the wall time of the plotting and rendering stages (s).
     """
-    import jinja2
     from markupsafe import Markup
 
     say = progress or (lambda message: None)
@@ -229,19 +252,9 @@ def render_report(study, out_dir, progress=None):
     bode = [(cap, Markup(svg)) for cap, svg in bode_figures(study.bode)]
     t1 = time.perf_counter()
     say("rendering")
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir())),
-                             autoescape=True, undefined=jinja2.StrictUndefined,
-                             keep_trailing_newline=True)
-    env.filters["num"] = _fmt
-    env.filters["mathml"] = _mathml
+    env = environment()
     sources, tables = _paper_tables(study)
     timings = dict(study.timings)
-    versions = {"ftcanalysis": __version__, "python": platform.python_version()}
-    for lib in _LIBRARIES:
-        try:
-            versions[lib] = metadata.version(lib)
-        except metadata.PackageNotFoundError:
-            versions[lib] = "not installed"
     context = {
         "title": "ftcanalysis report",
         "summary": summary_rows(study),
@@ -254,7 +267,7 @@ def render_report(study, out_dir, progress=None):
         "linear": list(zip(study.scenarios, study.linear)),
         "bode": bode,
         "sections": sections,
-        "versions": versions,
+        "versions": versions(),
         "manifest": [(s, to_toml(s.to_dict())) for s in study.scenarios],
         "timings": timings,
     }

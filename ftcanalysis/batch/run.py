@@ -1,0 +1,264 @@
+"""Running a sweep in vectorised chunks on an executor, into its results store (layer L7).
+
+Executors (:data:`EXECUTORS`):
+
+* ``local``: in this process, one core, chunk after chunk (the reference and debugging path);
+* ``process``: a pool of single-threaded worker processes (default: one per core); a chunk whose
+  worker dies is submitted again, never lost;
+* ``dask``: a ``distributed.Client`` at ``--scheduler ADDR``, or a local cluster of one
+  single-threaded worker process per core; tasks are submitted with ``pure=False`` and dask
+  reschedules the tasks of a worker that dies.
+
+Each chunk is one call of the batch simulator with streamed metrics (no traces), so memory does
+not grow with flight duration; the parent process alone writes to the store, one transaction
+per chunk.
+"""
+
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+from .._config import build
+from .._jsonio import dumps
+from ..metrics import METRIC_NAMES
+from ..scenarios import Scenario
+from ..simulate import simulate, write_atomic
+from .store import ResultStore, StoreError
+from .summary import summarize
+
+__all__ = ["EXECUTORS", "run_sweep", "SweepOutcome", "run_chunk"]
+
+EXECUTORS = ("local", "process", "dask")
+DEFAULT_CHUNK = 64
+_MAX_ATTEMPTS = 4
+
+
+@dataclass
+class SweepOutcome:
+    """What :func:`run_sweep` did: paths, counts, the summary and the wall times (s)."""
+
+    store: str
+    csv: str
+    html: str | None
+    total: int
+    ran: int
+    summary: dict
+    timings: dict
+
+
+def _cell(value):
+    return value if isinstance(value, (int, float, str)) and not isinstance(value, bool) \
+        else json.dumps(value)
+
+
+def run_chunk(base, axis_keys, items, threads=1):
+    """Simulate one chunk; returns its store rows.
+
+    Parameters
+    ----------
+    base : dict
+        Scenario table of the sweep (``SweepSpec.base``).
+    axis_keys : tuple of str
+    items : list of (case, seed, controller, axis values)
+    threads : int
+        numba threads for this call (1 in pool workers, so that workers do not oversubscribe).
+    """
+    import copy
+
+    import numba
+
+    from .._config import parse_key, set_key
+
+    previous = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        scenarios, cache = [], {}
+        for case, seed, _, values in items:
+            if (case, seed) not in cache:
+                data = copy.deepcopy(base)
+                for key, value in zip(axis_keys, values):
+                    set_key(data, parse_key(key), value)
+                data["seed"] = seed
+                cache[case, seed] = build(Scenario, data)
+            scenarios.append(cache[case, seed])
+        result = simulate(scenarios, [it[2] for it in items], traces=False)
+    finally:
+        numba.set_num_threads(previous)
+    rows = []
+    for i, (case, seed, ctrl, values) in enumerate(items):
+        metrics = [float(result.metrics[m][i]) for m in METRIC_NAMES]
+        rows.append((case, seed, ctrl, *(_cell(v) for v in values), str(result.status[i]),
+                     float(result.t_end[i]),
+                     *(None if not math.isfinite(v) else v for v in metrics)))
+    return rows
+
+
+def _chunks(spec, todo, size):
+    items = [(c, s, ctrl, spec.cases[c]) for c, s, ctrl in todo]
+    return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+def _progress(total):
+    try:
+        from tqdm import tqdm
+    except ImportError:                   # progress is optional
+        return None
+    return tqdm(total=total, unit="run", file=sys.stderr, disable=not sys.stderr.isatty(),
+                dynamic_ncols=True, desc="ftc sweep")
+
+
+def _run_local(spec, chunks, write, bar):
+    for chunk in chunks:
+        write(run_chunk(spec.base, spec.axis_keys, chunk, threads=1), bar)
+
+
+def _run_process(spec, chunks, write, bar, workers):
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    # spawn, not fork: numba's thread pool in this process must not be forked
+    context = multiprocessing.get_context("spawn")
+
+    pending = list(range(len(chunks)))
+    attempts = [0] * len(chunks)
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        futures = {}
+        try:
+            for k in pending:
+                attempts[k] += 1
+                futures[pool.submit(run_chunk, spec.base, spec.axis_keys, chunks[k])] = k
+            broken = []
+            waiting = set(futures)
+            while waiting:
+                finished, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    k = futures[fut]
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool:
+                        broken.append(k)
+                        continue
+                    write(rows, bar)
+                    pending.remove(k)
+            for k in broken:
+                if attempts[k] >= _MAX_ATTEMPTS:
+                    raise RuntimeError(f"chunk {k} lost its worker {attempts[k]} times")
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(spec, chunks, write, bar, workers, scheduler):
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise StoreError("the dask executor needs the dask extra: pip install '.[dask]'") \
+            from None
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+        client = Client(cluster)
+    try:
+        base = client.scatter(spec.base, broadcast=True)
+        futures = [client.submit(run_chunk, base, spec.axis_keys, chunk, pure=False)
+                   for chunk in chunks]
+        for fut in as_completed(futures):
+            write(fut.result(), bar)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _clear(out_dir):
+    for name in ("results.sqlite", "results.sqlite-wal", "results.sqlite-shm", "results.csv",
+                 "index.html", "summary.json"):
+        path = os.path.join(out_dir, name)
+        if os.path.exists(path):
+            os.unlink(path)
+
+
+def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, resume=False,
+              force=False, chunk_size=DEFAULT_CHUNK, html=True):
+    """Run the sweep's missing runs and write the store, the CSV, the summary and the page.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    out_dir : str
+    executor : {"local", "process", "dask"}
+    workers : int, optional
+        Worker processes (default: the number of cores).
+    scheduler : str, optional
+        Address of a dask scheduler (``tcp://host:8786``); a local cluster when omitted.
+    resume : bool
+        Finish the sweep already in ``out_dir`` (the same sweep file).
+    force : bool
+        Start again, deleting the results in ``out_dir``.
+    chunk_size : int
+        Runs per simulator call.
+    html : bool
+        Write ``index.html``.
+
+    Returns
+    -------
+    SweepOutcome
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}")
+    workers = workers or os.cpu_count() or 1
+    os.makedirs(out_dir, exist_ok=True)
+    store_path = os.path.join(out_dir, "results.sqlite")
+    if force:
+        _clear(out_dir)
+    store = ResultStore(store_path, spec, create=not resume)
+    t0 = time.perf_counter()
+    timings = {"writing": 0.0}
+    try:
+        done = store.done()
+        todo = [r for r in spec.runs() if r not in done]
+        bar = _progress(len(todo))
+
+        def write(rows, bar):
+            t = time.perf_counter()
+            store.add(rows)
+            timings["writing"] += time.perf_counter() - t
+            if bar is not None:
+                bar.update(len(rows))
+
+        chunks = _chunks(spec, todo, max(1, int(chunk_size)))
+        try:
+            if executor == "local":
+                _run_local(spec, chunks, write, bar)
+            elif executor == "process":
+                _run_process(spec, chunks, write, bar, workers)
+            else:
+                _run_dask(spec, chunks, write, bar, workers, scheduler)
+        finally:
+            if bar is not None:
+                bar.close()
+        timings["running"] = time.perf_counter() - t0
+        rows = store.rows()
+        summary = summarize(spec, rows, store.columns)
+        csv_path = os.path.join(out_dir, "results.csv")
+        write_atomic(csv_path, store.csv_text())
+        write_atomic(os.path.join(out_dir, "summary.json"), dumps(summary))
+    finally:
+        store.close()
+    html_path = None
+    if html:
+        from ..report.sweep import render_sweep
+
+        html_path = render_sweep(spec, summary, out_dir)
+    timings["total"] = time.perf_counter() - t0
+    return SweepOutcome(store=store_path, csv=csv_path, html=html_path,
+                        total=len(spec.runs()), ran=len(todo), summary=summary,
+                        timings=timings)
+

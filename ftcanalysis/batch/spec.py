@@ -1,0 +1,297 @@
+"""Sweep files: parsing, validation and the list of runs they define (layer L7).
+
+A sweep is a base scenario, overrides (``[set]``), axes over any scenario key and Monte-Carlo
+seeds; its runs are the cartesian product of the axes (or ``samples`` random draws of them)
+times the seeds times the controllers. Every problem is found before anything runs and is
+reported as ``file: key: message``.
+"""
+
+import copy
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._config import ConfigError, build, check, format_value, parse_key, set_key
+from ..controllers import CONTROLLERS
+from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
+
+__all__ = ["SweepSpec", "load_sweep", "AXIS_FORMS", "MAX_RUNS"]
+
+AXIS_FORMS = ("linspace", "logspace", "values")
+MAX_RUNS = 5_000_000
+_TOP = {"name": str, "description": str, "base": str, "controllers": list,
+        "failure_threshold": float, "seeds": int, "seed": int, "samples": int,
+        "sample_seed": int, "set": dict, "axes": dict}
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep.
+
+    Attributes
+    ----------
+    name, description : str
+    source : str
+        The file it came from.
+    base : dict
+        Full scenario table (base with ``[set]`` applied).
+    axes : tuple of (str, tuple)
+        Axis key and its values, in file order.
+    controllers : tuple of str
+    seeds : int
+        Monte-Carlo repetitions; run ``k`` of a case uses scenario seed ``seed + k``.
+    seed : int
+    failure_threshold : float
+        Position RMSE (m) above which an ``ok`` run counts as failed.
+    cases : tuple of tuple
+        The axis values of every case, in order.
+    text : str
+        The sweep file as read (for the manifest).
+    """
+
+    name: str
+    description: str
+    source: str
+    base: dict
+    axes: tuple
+    controllers: tuple
+    seeds: int
+    seed: int
+    failure_threshold: float
+    cases: tuple
+    text: str
+
+    @property
+    def axis_keys(self):
+        return tuple(k for k, _ in self.axes)
+
+    def runs(self):
+        """Every run as ``(case, seed, controller)``, in the canonical order."""
+        return [(c, self.seed + k, ctrl) for c in range(len(self.cases))
+                for k in range(self.seeds) for ctrl in self.controllers]
+
+    def scenario_dict(self, case, seed):
+        """Scenario table of one case and seed."""
+        data = copy.deepcopy(self.base)
+        for key, value in zip(self.axis_keys, self.cases[case]):
+            set_key(data, parse_key(key), value)
+        data["seed"] = seed
+        return data
+
+    def digest(self):
+        """Hash of everything that defines the runs' results (the store is keyed by it)."""
+        doc = {"base": self.base, "axes": self.axes, "controllers": self.controllers,
+               "seeds": self.seeds, "seed": self.seed, "cases": self.cases}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _problem(source, key, message):
+    return f"{source}: {key}: {message}"
+
+
+def _axis_values(source, key, spec):
+    where = f"axes.{key}"
+    if isinstance(spec, list):
+        values = spec
+    elif isinstance(spec, dict):
+        unknown = [k for k in spec if k not in AXIS_FORMS]
+        if unknown or len(spec) != 1:
+            bad = unknown[0] if unknown else ", ".join(spec) or "(empty)"
+            close = difflib.get_close_matches(str(bad), AXIS_FORMS, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise ConfigError([_problem(source, where, f"must be a list or one of "
+                                        f"{{{', '.join(AXIS_FORMS)} = ...}} (got {bad}){hint}")])
+        form, args = next(iter(spec.items()))
+        if form == "values":
+            values = args
+            if not isinstance(values, list):
+                raise ConfigError([_problem(source, f"{where}.values", "must be an array")])
+        else:
+            ok = (isinstance(args, list) and len(args) == 3
+                  and all(isinstance(a, (int, float)) and not isinstance(a, bool)
+                          for a in args)
+                  and all(math.isfinite(a) for a in args))
+            if not ok or not float(args[2]).is_integer() or args[2] < 1:
+                raise ConfigError([_problem(source, f"{where}.{form}",
+                                            f"must be [start, stop, count] with count >= 1 "
+                                            f"(got {format_value(args)})")])
+            if form == "logspace" and (args[0] <= 0 or args[1] <= 0):
+                raise ConfigError([_problem(source, f"{where}.logspace",
+                                            "start and stop must be > 0")])
+            n = int(args[2])
+            grid = (np.linspace(args[0], args[1], n) if form == "linspace"
+                    else np.geomspace(args[0], args[1], n))
+            values = [float(v) for v in grid]
+    else:
+        raise ConfigError([_problem(source, where, f"must be a list of values or a table "
+                                    f"(got {format_value(spec)})")])
+    if not values:
+        raise ConfigError([_problem(source, where, "axis is empty")])
+    return tuple(values)
+
+
+def _read(path):
+    try:
+        raw = Path(path).read_bytes()
+        text = raw.decode("utf-8")
+        return tomllib.loads(text), text
+    except FileNotFoundError:
+        raise ConfigError([f"{path}: no such sweep file"]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError([f"{path}: not valid TOML ({exc})"]) from None
+
+
+def _check_top(source, data):
+    problems = []
+    for key, value in data.items():
+        if key not in _TOP:
+            close = difflib.get_close_matches(key, list(_TOP), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            problems.append(_problem(source, key, "unknown key" + hint))
+            continue
+        want = _TOP[key]
+        if want is float:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
+                and math.isfinite(value)
+        elif want is int:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        else:
+            ok = isinstance(value, want)
+        if not ok:
+            kind = {float: "a finite number", int: "an integer", str: "a string",
+                    list: "an array", dict: "a table"}[want]
+            problems.append(_problem(source, key, f"must be {kind} (got {format_value(value)})"))
+    return problems
+
+
+def load_sweep(path):
+    """Read and validate a sweep file.
+
+    Returns
+    -------
+    SweepSpec
+
+    Raises
+    ------
+    ConfigError
+        One line per problem, naming the file and the key.
+    """
+    source = str(path)
+    data, text = _read(path)
+    problems = _check_top(source, data)
+    if "name" not in data:
+        problems.append(_problem(source, "name", "missing required key"))
+    if problems:
+        raise ConfigError(problems)
+    for key in ("seeds", "samples"):
+        if key in data and data[key] < 1:
+            problems.append(_problem(source, key, f"must be >= 1 (got {data[key]})"))
+    for key in ("seed", "sample_seed"):
+        if key in data and data[key] < 0:
+            problems.append(_problem(source, key, f"must be >= 0 (got {data[key]})"))
+    if data.get("failure_threshold", 1.0) <= 0:
+        problems.append(_problem(source, "failure_threshold",
+                                 f"must be > 0 (got {data['failure_threshold']})"))
+    controllers = data.get("controllers", list(CONTROLLERS))
+    if not controllers:
+        problems.append(_problem(source, "controllers", "must name at least one controller"))
+    for i, c in enumerate(controllers):
+        if c not in CONTROLLERS:
+            close = difflib.get_close_matches(str(c), list(CONTROLLERS), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            problems.append(_problem(source, f"controllers[{i}]", f"unknown controller "
+                                     f"{format_value(c)} (choose from "
+                                     f"{', '.join(CONTROLLERS)}){hint}"))
+    if len(set(map(str, controllers))) != len(controllers):
+        problems.append(_problem(source, "controllers", "names a controller twice"))
+    if problems:
+        raise ConfigError(problems)
+
+    base_name = data.get("base", "paper-nominal")
+    base_ref = base_name if base_name in BUILTINS else str(Path(source).parent / base_name)
+    if base_name not in BUILTINS and not Path(base_ref).is_file():
+        close = difflib.get_close_matches(base_name, list(BUILTINS), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise ConfigError([_problem(source, "base", f"{format_value(base_name)} is not a "
+                                    f"built-in scenario or a scenario file{hint}")])
+    try:
+        base, _ = _scenario_dict(base_ref)
+    except ConfigError as exc:
+        raise ConfigError([_problem(source, "base", f"{format_value(base_name)} is not a "
+                                    "built-in scenario or a valid scenario file")]
+                          + exc.problems) from None
+    for key, value in data.get("set", {}).items():
+        try:
+            set_key(base, parse_key(key), value)
+        except (ValueError, KeyError) as exc:
+            problems.append(_problem(source, f"set.{key}", str(exc.args[0])))
+    problems += [_problem(source, f"set.{k}", m) for k, m in check(Scenario, base)]
+    if problems:
+        raise ConfigError(problems)
+
+    axes = []
+    for key, spec in data.get("axes", {}).items():
+        try:
+            tokens = parse_key(key)
+        except ValueError as exc:
+            problems.append(_problem(source, f"axes.{key}", str(exc)))
+            continue
+        if tokens[0] in ("name", "seed"):
+            problems.append(_problem(source, f"axes.{key}", "cannot be swept (use seeds)"))
+            continue
+        try:
+            values = _axis_values(source, key, spec)
+        except ConfigError as exc:
+            problems += exc.problems
+            continue
+        for value in values:          # each value on its own against the base
+            trial = copy.deepcopy(base)
+            try:
+                set_key(trial, tokens, value)
+            except KeyError as exc:
+                problems.append(_problem(source, f"axes.{key}", str(exc.args[0])))
+                break
+            found = check(Scenario, trial)
+            if found:
+                k, m = found[0]
+                problems.append(_problem(source, f"axes.{key}", f"{k}: {m}"))
+                break
+        axes.append((key, values))
+    if problems:
+        raise ConfigError(problems)
+
+    n_cases = math.prod(len(v) for _, v in axes)
+    if "samples" in data:
+        rng = np.random.default_rng(data.get("sample_seed", 0))
+        cases = tuple(tuple(vals[int(rng.integers(len(vals)))] for _, vals in axes)
+                      for _ in range(data["samples"]))
+    else:
+        cases = tuple(itertools.product(*(v for _, v in axes)))
+    seeds = data.get("seeds", 1)
+    total = len(cases) * seeds * len(controllers)
+    if total > MAX_RUNS:
+        raise ConfigError([_problem(source, "axes", f"{total} runs; at most {MAX_RUNS} "
+                                    f"({n_cases} cases x {seeds} seeds x "
+                                    f"{len(controllers)} controllers)")])
+    spec = SweepSpec(name=data["name"], description=data.get("description", ""),
+                     source=source, base=base, axes=tuple(axes), controllers=tuple(controllers),
+                     seeds=seeds, seed=data.get("seed", 0),
+                     failure_threshold=float(data.get("failure_threshold", 0.5)),
+                     cases=cases, text=text)
+    # cross-field checks (dt against duration): every case when an axis changes either
+    timing = any(k.split(".")[0].split("[")[0] in ("dt", "duration") for k in spec.axis_keys)
+    for case in range(len(cases)) if timing else range(min(1, len(cases))):
+        found = _cross_check(build(Scenario, spec.scenario_dict(case, spec.seed)))
+        if found:
+            k, m = found[0]
+            raise ConfigError([_problem(source, f"axes (case {case})", f"{k}: {m}")])
+    return spec

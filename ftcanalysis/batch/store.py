@@ -1,0 +1,120 @@
+"""The results store of a sweep: SQLite, one row per (case, seed, controller) (layer L7).
+
+Rows are committed chunk by chunk in one transaction each, so a killed sweep leaves only whole
+chunks; the primary key makes a duplicate row an error, never a silent second copy. The sweep's
+digest is stored with the rows: ``--resume`` refuses a store made by another sweep.
+"""
+
+import csv
+import io
+import os
+import sqlite3
+
+from ..metrics import METRIC_NAMES
+
+__all__ = ["ResultStore", "StoreError"]
+
+
+class StoreError(Exception):
+    """The store cannot be used for this sweep (one-line message)."""
+
+
+def _column(key):
+    return '"' + key.replace('"', '""') + '"'
+
+
+class ResultStore:
+    """SQLite file of a sweep's results.
+
+    Parameters
+    ----------
+    path : str
+    spec : SweepSpec
+    create : bool
+        Start a new store (the file must not exist) instead of opening one to resume.
+    """
+
+    def __init__(self, path, spec, create):
+        self.path, self.spec = path, spec
+        exists = os.path.exists(path)
+        if create and exists:
+            raise StoreError(f"{path}: exists; use --resume to finish that sweep or --force "
+                             "to start again")
+        if not create and not exists:
+            raise StoreError(f"{path}: no results store to resume")
+        self.axis_columns = [f"axis:{k}" for k in spec.axis_keys]
+        self.columns = (["case", "seed", "controller"] + self.axis_columns
+                        + ["status", "t_end"] + list(METRIC_NAMES))
+        self.db = sqlite3.connect(path, isolation_level=None)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=NORMAL")
+        if create:
+            self._create()
+        else:
+            self._check_digest()
+
+    def _create(self):
+        cols = ", ".join([
+            "case_index INTEGER NOT NULL", "seed INTEGER NOT NULL", "controller TEXT NOT NULL",
+            *(f"{_column(c)}" for c in self.axis_columns), "status TEXT NOT NULL",
+            "t_end REAL", *(f"{_column(m)} REAL" for m in METRIC_NAMES),
+            "PRIMARY KEY (case_index, seed, controller)"])
+        with self.db:
+            self.db.execute("BEGIN")
+            self.db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            self.db.execute(f"CREATE TABLE runs ({cols})")
+            self.db.executemany("INSERT INTO meta VALUES (?, ?)",
+                                [("digest", self.spec.digest()), ("name", self.spec.name),
+                                 ("sweep", self.spec.text)])
+
+    def _check_digest(self):
+        try:
+            row = self.db.execute("SELECT value FROM meta WHERE key = 'digest'").fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: not a results store ({exc})") from None
+        if row is None or row[0] != self.spec.digest():
+            raise StoreError(f"{self.path}: made by a different sweep (its file, base or axes "
+                             "changed); use --force to start again")
+
+    def done(self):
+        """Set of ``(case, seed, controller)`` already stored."""
+        return set(self.db.execute("SELECT case_index, seed, controller FROM runs"))
+
+    def add(self, rows):
+        """Commit a chunk of rows (tuples in :attr:`columns` order) in one transaction."""
+        marks = ", ".join("?" * len(self.columns))
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            self.db.executemany(f"INSERT INTO runs VALUES ({marks})", rows)
+            self.db.execute("COMMIT")
+        except BaseException:
+            self.db.execute("ROLLBACK")
+            raise
+
+    def rows(self):
+        """Every row, in (case, seed, controller order of the sweep) order, as tuples."""
+        order = {c: i for i, c in enumerate(self.spec.controllers)}
+        rows = list(self.db.execute("SELECT * FROM runs"))
+        rows.sort(key=lambda r: (r[0], r[1], order.get(r[2], len(order))))
+        return rows
+
+    def csv_text(self):
+        """The rows as CSV: axis values, controller, seed, status, t_end, flat metrics."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        axes = list(self.spec.axis_keys)
+        w.writerow(["case", *axes, "controller", "seed", "status", "t_end", *METRIC_NAMES])
+        n_axes = len(axes)
+        for r in self.rows():
+            case, seed, ctrl = r[0], r[1], r[2]
+            axis_vals = r[3:3 + n_axes]
+            rest = r[3 + n_axes:]
+            w.writerow([case, *axis_vals, ctrl, seed, *("" if v is None else v for v in rest)])
+        return buf.getvalue()
+
+    def integrity(self):
+        """``PRAGMA integrity_check`` result (``"ok"`` when the file is sound)."""
+        return self.db.execute("PRAGMA integrity_check").fetchone()[0]
+
+    def close(self):
+        self.db.close()

@@ -1,0 +1,124 @@
+"""Summary statistics of a sweep: failure rates, RMSE statistics, fault-tolerance envelopes.
+
+A run *fails* when it diverged or its 3-D position RMSE (root of the summed squared x, y, z RMSE)
+is above the sweep's ``failure_threshold``. Per controller: failure rate; mean, median and
+CVaR95 (mean of the worst 5 %) of the position RMSE of the runs that did not diverge; with two
+or more seeds, 95 % confidence intervals over seeds (Student t on the per-seed values). Per axis,
+the failure fraction at each value (over the other axes and the seeds), and the envelope: the
+smallest value from which the controller fails no run up to the top of the axis.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = ["summarize", "position_rmse_column"]
+
+
+def position_rmse_column(rows, columns):
+    """3-D position RMSE of each row (NaN where missing)."""
+    ix = [columns.index(f"rmse_{c}") for c in "xyz"]
+    out = []
+    for r in rows:
+        vals = [r[i] for i in ix]
+        out.append(math.sqrt(sum(v * v for v in vals)) if None not in vals else math.nan)
+    return np.array(out, dtype=float)
+
+
+def _cvar(values, level=0.95):
+    if values.size == 0:
+        return math.nan
+    worst = np.sort(values)[int(math.floor(level * values.size)):]
+    return float(np.mean(worst)) if worst.size else float(np.max(values))
+
+
+def _ci(per_seed):
+    per_seed = np.asarray([v for v in per_seed if np.isfinite(v)], dtype=float)
+    if per_seed.size < 2:
+        return None
+    from scipy import stats
+
+    half = stats.t.ppf(0.975, per_seed.size - 1) * per_seed.std(ddof=1) / math.sqrt(
+        per_seed.size)
+    return [float(per_seed.mean() - half), float(per_seed.mean() + half)]
+
+
+def summarize(spec, rows, columns):
+    """Summary document of a sweep's rows (see the module docstring)."""
+    rmse = position_rmse_column(rows, columns)
+    status = np.array([r[columns.index("status")] for r in rows], dtype=object)
+    ctrl = np.array([r[2] for r in rows], dtype=object)
+    seeds = np.array([r[1] for r in rows])
+    diverged = status != "ok"
+    failed = diverged | ~(rmse <= spec.failure_threshold)
+    per = {}
+    for c in spec.controllers:
+        m = ctrl == c
+        ok = m & ~diverged
+        vals = rmse[ok]
+        doc = {
+            "runs": int(m.sum()),
+            "diverged": int((m & diverged).sum()),
+            "failed": int((m & failed).sum()),
+            "failure_rate": float((m & failed).sum() / m.sum()) if m.any() else math.nan,
+            "rmse_mean": float(vals.mean()) if vals.size else math.nan,
+            "rmse_median": float(np.median(vals)) if vals.size else math.nan,
+            "rmse_cvar95": _cvar(vals),
+        }
+        unique_seeds = sorted(set(seeds[m].tolist()))
+        doc["failure_rate_ci95"] = doc["rmse_mean_ci95"] = None
+        if len(unique_seeds) > 1:
+            doc["failure_rate_ci95"] = _ci([failed[m & (seeds == s)].mean()
+                                            for s in unique_seeds])
+            doc["rmse_mean_ci95"] = _ci([rmse[ok & (seeds == s)].mean()
+                                         if (ok & (seeds == s)).any() else math.nan
+                                         for s in unique_seeds])
+        per[c] = doc
+    axes = []
+    for j, (key, values) in enumerate(spec.axes):
+        col = columns.index(f"axis:{key}")
+        axis_vals = [r[col] for r in rows]
+        entry = {"key": key, "values": [v if isinstance(v, (int, float, str)) else str(v)
+                                        for v in values], "failure_fraction": {},
+                 "median_rmse": {}, "envelope": {}}
+        for c in spec.controllers:
+            frac, med = [], []
+            for v in entry["values"]:
+                m = (ctrl == c) & np.array([a == v for a in axis_vals])
+                frac.append(float(failed[m].mean()) if m.any() else math.nan)
+                ok = m & ~diverged
+                med.append(float(np.median(rmse[ok])) if ok.any() else math.nan)
+            entry["failure_fraction"][c] = frac
+            entry["median_rmse"][c] = med
+            entry["envelope"][c] = _envelope(entry["values"], frac)
+        axes.append(entry)
+    grid = None
+    if len(spec.axes) >= 2:
+        (k0, v0), (k1, v1) = spec.axes[0], spec.axes[1]
+        c0, c1 = columns.index(f"axis:{k0}"), columns.index(f"axis:{k1}")
+        grid = {"keys": [k0, k1], "failure_fraction": {}}
+        for c in spec.controllers:
+            table = []
+            for a in v0:
+                row = []
+                for b in v1:
+                    m = (ctrl == c) & np.array([r[c0] == a and r[c1] == b for r in rows])
+                    row.append(float(failed[m].mean()) if m.any() else math.nan)
+                table.append(row)
+            grid["failure_fraction"][c] = table
+    return {"name": spec.name, "failure_threshold": spec.failure_threshold,
+            "runs": len(rows), "controllers": per, "axes": axes, "grid": grid}
+
+
+def _envelope(values, fractions):
+    """Smallest axis value from which no run fails up to the top of the axis (numeric axes)."""
+    if not all(isinstance(v, (int, float)) for v in values):
+        return None
+    order = np.argsort(values)
+    lowest = None
+    for k in order[::-1]:
+        if fractions[k] == 0:
+            lowest = values[k]
+        else:
+            break
+    return lowest

@@ -1,0 +1,215 @@
+"""``ftc sweep``: validation, the store, resume after SIGKILL, executors, crashed workers."""
+
+import csv
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ftcanalysis.batch import load_sweep, run_sweep
+from ftcanalysis.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = """name = "small"
+base = "paper-fault-accel"
+controllers = ["pid", "smc", "ndo-smc"]
+failure_threshold = 0.5
+seeds = 2
+[set]
+duration = {duration}
+disturbances = [{{ channel = "x", kind = "noise", amplitude = 0.2, band = 3.0 }}]
+[axes]
+"faults.rho[1]" = {{ linspace = [0.2, 1.0, {n}] }}
+"faults.bias[1]" = [0.0, 0.1]
+"""
+
+
+def write(tmp_path, text, name="sweep.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def table(out):
+    db = sqlite3.connect(out / "results.sqlite")
+    try:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        return sorted(db.execute("SELECT * FROM runs").fetchall())
+    finally:
+        db.close()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted local run of the small sweep (3 s flights)."""
+    tmp = tmp_path_factory.mktemp("ref")
+    spec = load_sweep(write(tmp, SMALL.format(duration=3.0, n=5)))
+    out = tmp / "out"
+    outcome = run_sweep(spec, str(out), executor="local", chunk_size=4, html=False)
+    assert outcome.ran == 5 * 2 * 2 * 3
+    return table(out)
+
+
+def test_results_csv_has_the_documented_columns(tmp_path, reference):
+    spec = load_sweep(write(tmp_path, SMALL.format(duration=3.0, n=5)))
+    out = tmp_path / "out"
+    run_sweep(spec, str(out), executor="local", chunk_size=7)
+    assert table(out) == reference
+    with open(out / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 60
+    for col in ("faults.rho[1]", "faults.bias[1]", "controller", "seed", "status", "rmse_x",
+                "rmse_y", "max_error_z", "chattering_u1"):
+        assert col in rows[0]
+    assert {r["controller"] for r in rows} == {"pid", "smc", "ndo-smc"}
+    html = (out / "index.html").read_text()
+    assert "Fault-tolerance envelope" in html and "<svg" in html
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path, reference):
+    path = write(tmp_path, SMALL.format(duration=3.0, n=5))
+    out = tmp_path / "out"
+    cmd = [sys.executable, str(ROOT / "cli.py"), "sweep", str(path), "--out", str(out),
+           "--executor", "local", "--chunk-size", "3"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline and _rows(out) < 12:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = table(out)
+    assert 0 < len(partial) < len(reference)
+    again = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert table(out) == reference
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("executor", ["process", "dask"])
+def test_executors_give_the_same_results(tmp_path, reference, executor):
+    pytest.importorskip("distributed") if executor == "dask" else None
+    spec = load_sweep(write(tmp_path, SMALL.format(duration=3.0, n=5)))
+    out = tmp_path / executor
+    run_sweep(spec, str(out), executor=executor, workers=2, chunk_size=5, html=False)
+    assert table(out) == reference
+
+
+def _children(pid):
+    kids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and b"spawn_main" in cmdline:
+            kids.append(int(entry))
+    return kids
+
+
+def _rows(out):
+    try:
+        db = sqlite3.connect(f"file:{out / 'results.sqlite'}?mode=ro", uri=True)
+        try:
+            return db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return 0
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_no_runs(tmp_path):
+    text = SMALL.format(duration=40.0, n=10)
+    path = write(tmp_path, text)
+    ref_out = tmp_path / "ref"
+    run_sweep(load_sweep(path), str(ref_out), executor="local", chunk_size=4, html=False)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "sweep", str(path), "--out",
+                             str(out), "--executor", "process", "--workers", "2",
+                             "--chunk-size", "4"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    killed = None
+    deadline = time.time() + 120
+    while time.time() < deadline and killed is None and proc.poll() is None:
+        kids = _children(proc.pid)
+        if len(kids) >= 2 and _rows(out) >= 4:     # the workers are busy with chunks
+            try:
+                os.kill(kids[0], signal.SIGKILL)
+                killed = kids[0]
+            except ProcessLookupError:
+                pass
+        time.sleep(0.02)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert killed is not None, "no worker process seen"
+    assert proc.returncode == 0, stderr
+    assert table(out) == table(ref_out)
+
+
+BAD = {
+    "unknown top-level key": ('name = "b"\ncontroller = ["pid"]\n', "b.toml: controller: "
+                              "unknown key; did you mean 'controllers'?"),
+    "empty axis": ('name = "b"\n[axes]\n"faults.rho[1]" = []\n',
+                   "b.toml: axes.faults.rho[1]: axis is empty"),
+    "bad range": ('name = "b"\n[axes]\n"faults.rho[1]" = { linspace = [0.1, 1.0, 0] }\n',
+                  "b.toml: axes.faults.rho[1].linspace: must be [start, stop, count]"),
+    "bad form": ('name = "b"\n[axes]\n"faults.rho[1]" = { linspcae = [0.1, 1.0, 3] }\n',
+                 "did you mean 'linspace'?"),
+    "out of range value": ('name = "b"\n[axes]\n"faults.rho[1]" = [0.5, 1.5]\n',
+                           "b.toml: axes.faults.rho[1]: faults.rho[1]: must be within [0, 1]"),
+    "unknown axis key": ('name = "b"\n[axes]\n"faults.rhoo[1]" = [0.5]\n',
+                         "b.toml: axes.faults.rhoo[1]: unknown key 'rhoo'; did you mean 'rho'?"),
+    "unknown controller": ('name = "b"\ncontrollers = ["pid", "lqr"]\n',
+                           "b.toml: controllers[1]: unknown controller 'lqr'"),
+    "bad base": ('name = "b"\nbase = "paper-faul"\n', "b.toml: base: 'paper-faul' is not"),
+    "bad set": ('name = "b"\n[set]\ndt = -1.0\n', "b.toml: set.dt: must be > 0"),
+    "no name": ('seeds = 2\n', "b.toml: name: missing required key"),
+    "bad seeds": ('name = "b"\nseeds = 0\n', "b.toml: seeds: must be >= 1"),
+    "syntax": ('name = "b\n', "b.toml: not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_sweep_files_exit_2_and_write_nothing(tmp_path, capsys, case):
+    text, message = BAD[case]
+    path = write(tmp_path, text, "b.toml")
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert all(line.startswith(str(path)) for line in err.strip().splitlines())
+    assert not out.exists()
+
+
+def test_existing_store_needs_resume_or_force_and_the_same_sweep(tmp_path, capsys):
+    path = write(tmp_path, SMALL.format(duration=1.0, n=2))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--executor", "local"]) == 0
+    capsys.readouterr()
+    assert main(["sweep", str(path), "--out", str(out), "--executor", "local"]) == 2
+    assert "use --resume" in capsys.readouterr().err
+    assert main(["sweep", str(path), "--out", str(out), "--executor", "local",
+                 "--resume"]) == 0
+    assert "(0 run now)" in capsys.readouterr().out
+    other = write(tmp_path, SMALL.format(duration=1.0, n=3), "other.toml")
+    assert main(["sweep", str(other), "--out", str(out), "--executor", "local",
+                 "--resume"]) == 2
+    assert "different sweep" in capsys.readouterr().err
+    assert main(["sweep", str(other), "--out", str(out), "--executor", "local",
+                 "--force", "--format", "csv"]) == 0
+    assert capsys.readouterr().out.count("\n") == 1 + 3 * 2 * 2 * 3
+
+
+def test_shipped_sweeps_are_valid():
+    for name in ("roll-effectiveness", "bias-grid", "monte-carlo"):
+        spec = load_sweep(ROOT / "sweeps" / f"{name}.toml")
+        assert spec.runs()
