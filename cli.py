@@ -1,8 +1,6 @@
 """Thin shim: ``python cli.py ...`` is the same as ``ftc ...``."""
 
-import sys
-
-from ftcanalysis.cli import main
+from ftcanalysis.cli import run
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -39,8 +39,27 @@ def _suggest(word, options):
     return f"; did you mean '{close[0]}'?" if close else ""
 
 
+def line_safe(text):
+    """``text`` for a one-line message: as is when printable, else JSON-quoted."""
+    import json
+
+    text = str(text)
+    return text if text.isprintable() else json.dumps(text)
+
+
+def _printable_key(key):
+    """A key as it can appear in a one-line message (quoted when it has odd characters)."""
+    key = str(key)
+    if key and key.isprintable() and not any(c in key for c in ' ."[]'):
+        return key
+    import json
+
+    return json.dumps(key)
+
+
 def _join(where, key):
-    return f"{where}.{key}" if where else str(key)
+    key = _printable_key(key)
+    return f"{where}.{key}" if where else key
 
 
 def check(cls, data, where="", require=False):
@@ -218,7 +237,7 @@ def _step(node, tok, create):
         raise KeyError("not a table")
     if tok not in node:
         if not create:
-            raise KeyError(f"unknown key '{tok}'" + _suggest(tok, node))
+            raise KeyError(f"unknown key {_printable_key(tok)}" + _suggest(tok, node))
         node[tok] = {}
     return node[tok]
 

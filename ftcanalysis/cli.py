@@ -10,13 +10,13 @@ import sys
 
 from ._jsonio import dumps
 
-__all__ = ["main"]
+__all__ = ["main", "run"]
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        self.print_usage(sys.stderr)
-        print(f"ftc: error: {message}", file=sys.stderr)
+        message = " ".join(message.split())    # one line, whatever the argument held
+        print(f"{self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
 
 
@@ -39,6 +39,8 @@ def _parser():
                    help="output folder (default reports/paper)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key in every scenario")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it holds files other than a previous report")
 
     p = sub.add_parser("sweep", help="batch comparison over a fault grid or Monte-Carlo seeds")
     p.add_argument("file", metavar="FILE.toml", help="sweep file")
@@ -62,6 +64,8 @@ def _parser():
     p.add_argument("--out", metavar="DIR", help="write DIR/traces.csv and DIR/metrics.json")
     p.add_argument("--trace-every", type=int, default=10, metavar="N",
                    help="with --out, record every N-th control step (default 10)")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it holds other files")
     _add_common(p)
 
     p = sub.add_parser("compare", help="one scenario, several controllers")
@@ -96,7 +100,8 @@ def _parser():
 
 def _fail(problems):
     for line in problems:
-        print(line, file=sys.stderr)
+        # one line per problem, whatever characters the input held
+        print("".join(c if c.isprintable() else repr(c)[1:-1] for c in line), file=sys.stderr)
     return 2
 
 
@@ -191,6 +196,10 @@ def _cmd_simulate(args):
     if args.trace_every < 1:
         raise ConfigError([f"--trace-every: must be >= 1 (got {args.trace_every})"])
     scenario = load_scenario(args.scenario, args.overrides)
+    if args.out:
+        from ._outdir import SIMULATE_FILES, check_out_dir
+
+        check_out_dir(args.out, SIMULATE_FILES, args.force)
     result = simulate(scenario, args.controller, traces=bool(args.out),
                       trace_every=args.trace_every)
     doc = result.run_json(0)
@@ -309,6 +318,9 @@ def _cmd_report(args):
 
         raise ConfigError(problems)
     out = args.out or os.path.join("reports", "paper")
+    from ._outdir import REPORT_FILES, check_out_dir
+
+    check_out_dir(out, REPORT_FILES, args.force)
 
     def say(message):
         print(f"ftc report: {message}", file=sys.stderr, flush=True)
@@ -347,12 +359,18 @@ def _cmd_sweep(args):
         raise ConfigError(problems)
     spec = load_sweep(args.file)
     out = args.out or os.path.join("reports", "sweeps", spec.name)
+    from ._outdir import SWEEP_FILES, check_out_dir
+
+    check_out_dir(out, SWEEP_FILES, args.force)
     try:
         outcome = run_sweep(spec, out, executor=args.executor, workers=args.workers,
                             scheduler=args.scheduler, resume=args.resume, force=args.force,
                             chunk_size=args.chunk_size)
     except StoreError as exc:
         raise ConfigError([str(exc)]) from None
+    except OSError as exc:
+        raise ConfigError([f"{out}: cannot write the sweep's results ({exc.strerror})"]) \
+            from None
     if args.format == "csv":
         with open(outcome.csv, encoding="utf-8") as fh:
             sys.stdout.write(fh.read())
@@ -379,19 +397,52 @@ _COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simula
              "linear": _cmd_linear, "scenarios": _cmd_scenarios}
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None):
-    """Entry point of ``ftc``; returns the exit code."""
-    args = _parser().parse_args(argv)
+    """Entry point of ``ftc``; returns the exit code.
+
+    SIGINT and SIGTERM stop a command cleanly: outputs are written atomically (the previous
+    complete file or none), a sweep's store keeps every finished chunk and can be resumed.
+    """
+    import signal
+
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:             # --help (0) or a usage error (2, already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     from ._config import ConfigError
 
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _interrupt)
+    except ValueError:          # not the main thread (embedded use): leave it alone
+        previous = None
     try:
         return _COMMANDS[args.command](args)
     except ConfigError as exc:
         return _fail(exc.problems)
     except KeyboardInterrupt:
-        print("ftc: interrupted", file=sys.stderr)
+        print(f"ftc {args.command}: interrupted; outputs are the previous complete ones or "
+              "none" + ("; finish with --resume" if args.command == "sweep" else ""),
+              file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def run():
+    """Console entry point: ``main()``, then exit without being interrupted while exiting."""
+    import signal
+
+    code = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the work is done; let exit finish
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    sys.exit(code)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

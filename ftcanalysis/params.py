@@ -77,8 +77,8 @@ class SMCPositionGains(_Packable):
     """Position sliding-mode law with the exponential reaching law ``s' = -eps sw(s) - eta s``."""
 
     c: float = param(1.5, "1/s", "sliding surface slope, s = e' + c e", gt=0)
-    eps: float = param(0.5, "m/s^2", "switching gain", ge=0)
-    eta: float = param(1.2, "1/s", "exponential reaching gain", ge=0)
+    eps: float = param(0.5, "m/s^2", "switching gain", gt=0)
+    eta: float = param(1.2, "1/s", "exponential reaching gain", gt=0)
     boundary: float = param(0.05, "m/s", "boundary layer width for sat / tanh switching", gt=0)
 
 

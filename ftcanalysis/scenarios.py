@@ -12,8 +12,8 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ._config import (ConfigError, build, check, format_value, get_key, merge, parse_key,
-                      set_key, to_dict)
+from ._config import (ConfigError, build, check, format_value, get_key, line_safe, merge,
+                      parse_key, set_key, to_dict)
 from .controllers import ControllerSpecs
 from .disturbances import Disturbance
 from .faults import FaultSpec
@@ -134,7 +134,7 @@ def parse_overrides(items, source="--set"):
         try:
             tokens = parse_key(key)
         except ValueError as exc:
-            problems.append(f"{source}: {key}: {exc}")
+            problems.append(f"{source}: {line_safe(key)}: {exc}")
             continue
         try:
             value = tomllib.loads(f"v = {text}")["v"]
@@ -227,7 +227,7 @@ def load_scenario(name_or_path, overrides=()):
         try:
             set_key(data, tokens, value)
         except KeyError as exc:
-            problems.append(f"--set: {key}: {exc.args[0]}")
+            problems.append(f"--set: {line_safe(key)}: {exc.args[0]}")
     if problems:
         raise ConfigError(problems)
     set_keys = [key for key, _, _ in items]

@@ -167,7 +167,7 @@ BAD = {
     "out of range value": ('name = "b"\n[axes]\n"faults.rho[1]" = [0.5, 1.5]\n',
                            "b.toml: axes.faults.rho[1]: faults.rho[1]: must be within [0, 1]"),
     "unknown axis key": ('name = "b"\n[axes]\n"faults.rhoo[1]" = [0.5]\n',
-                         "b.toml: axes.faults.rhoo[1]: unknown key 'rhoo'; did you mean 'rho'?"),
+                         "b.toml: axes.faults.rhoo[1]: unknown key rhoo; did you mean 'rho'?"),
     "unknown controller": ('name = "b"\ncontrollers = ["pid", "lqr"]\n',
                            "b.toml: controllers[1]: unknown controller 'lqr'"),
     "bad base": ('name = "b"\nbase = "paper-faul"\n', "b.toml: base: 'paper-faul' is not"),

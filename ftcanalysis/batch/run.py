@@ -147,9 +147,15 @@ def _run_process(spec, chunks, write, bar, workers):
                     pending.remove(k)
             for k in broken:
                 if attempts[k] >= _MAX_ATTEMPTS:
-                    raise RuntimeError(f"chunk {k} lost its worker {attempts[k]} times")
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+                    raise StoreError(f"chunk {k} lost its worker {attempts[k]} times; the "
+                                     "store keeps every finished run (--resume retries)")
+        except BaseException:
+            # interrupted: stop the workers now rather than after their chunks
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
 
 
 def _run_dask(spec, chunks, write, bar, workers, scheduler):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._config import ConfigError, build, check, format_value, parse_key, set_key
+from .._config import ConfigError, build, check, format_value, line_safe, parse_key, set_key
 from ..controllers import CONTROLLERS
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 
@@ -93,7 +93,7 @@ class SweepSpec:
 
 
 def _problem(source, key, message):
-    return f"{source}: {key}: {message}"
+    return f"{source}: {line_safe(key)}: {message}"
 
 
 def _axis_values(source, key, spec):
@@ -205,7 +205,7 @@ def load_sweep(path):
     if not controllers:
         problems.append(_problem(source, "controllers", "must name at least one controller"))
     for i, c in enumerate(controllers):
-        if c not in CONTROLLERS:
+        if not isinstance(c, str) or c not in CONTROLLERS:
             close = difflib.get_close_matches(str(c), list(CONTROLLERS), n=1)
             hint = f"; did you mean '{close[0]}'?" if close else ""
             problems.append(_problem(source, f"controllers[{i}]", f"unknown controller "

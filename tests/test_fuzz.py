@@ -1,0 +1,232 @@
+"""Fuzzing every input with hypothesis: each example runs or exits 2 with one-line messages.
+
+Targets and examples per CI run (derandomised, so every CI run tries the same examples):
+scenario files (random mutations of valid ones) through ``ftc simulate``: 300; random TOML
+documents: 200; random text: 150; ``--set`` values: 300; sweep files: 150; scenario mutations
+through ``ftc check``: 60 and ``ftc linear``: 25.
+"""
+
+import copy
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ftcanalysis._config import to_toml
+from ftcanalysis.batch import load_sweep
+from ftcanalysis.cli import main
+from ftcanalysis.scenarios import ConfigError, Scenario
+
+pytestmark = pytest.mark.slow
+
+LINE = re.compile(r"^\S[^\n]*: .+$")        # "source: key: message" (or "source: message")
+FAST = ["--set", "duration=0.3"]
+
+
+def fuzz_settings(n):
+    return settings(max_examples=n, deadline=None, derandomize=True, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                           HealthCheck.filter_too_much,
+                                           HealthCheck.function_scoped_fixture])
+
+
+def run_cli(capsys, argv):
+    code = main(argv)
+    out, err = capsys.readouterr()
+    assert code in (0, 1, 2), (code, argv, err)
+    if code == 2:
+        lines = err.strip().splitlines()
+        assert lines, "exit 2 without a message"
+        for line in lines:
+            assert LINE.match(line) and "Traceback" not in line, line
+    return code, out, err
+
+
+scalars = st.one_of(
+    st.booleans(),
+    st.integers(min_value=-10**6, max_value=10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-10.0, max_value=10.0),
+    st.sampled_from([0, 1, -1, 0.0, 1e-9, 1e9, 0.5, 2.0, "sign", "sat", "hover", "helix",
+                     "printed", "stable", "x", "roll", "noise", "step", "acceleration"]),
+    st.text(max_size=6),
+)
+values = st.recursive(scalars, lambda inner: st.one_of(
+    st.lists(inner, max_size=5),
+    st.dictionaries(st.text(min_size=1, max_size=6), inner, max_size=3)), max_leaves=8)
+
+BASE = Scenario().to_dict()
+
+
+def _paths(doc, prefix=()):
+    for k, v in doc.items():
+        yield prefix + (k,)
+        if isinstance(v, dict):
+            yield from _paths(v, prefix + (k,))
+        elif isinstance(v, list):
+            for i, item in enumerate(v):
+                yield prefix + (k, i)
+                if isinstance(item, dict):
+                    yield from _paths(item, prefix + (k, i))
+
+
+@st.composite
+def mutated(draw, base):
+    doc = copy.deepcopy(base)
+    paths = list(_paths(doc))
+    for _ in range(draw(st.integers(1, 4))):
+        path = draw(st.sampled_from(paths))
+        node = doc
+        try:
+            for p in path[:-1]:
+                node = node[p]
+            action = draw(st.sampled_from(["set", "set", "set", "delete", "add"]))
+            last = path[-1]
+            if action == "set":
+                node[last] = draw(values)
+            elif action == "delete" and isinstance(node, dict):
+                node.pop(last, None)
+            elif isinstance(node, dict):
+                node[draw(st.text(min_size=1, max_size=8))] = draw(values)
+        except (KeyError, IndexError, TypeError):
+            continue
+    return doc
+
+
+def _toml(doc):
+    try:
+        return to_toml(doc)
+    except Exception:          # the emitter handles our shapes; odd keys may defeat it
+        return None
+
+
+SCENARIO_BASE = {**BASE, "name": "fuzz",
+                 "disturbances": [{"channel": "z", "kind": "sine", "amplitude": 0.1,
+                                   "omega": 0.5}]}
+
+
+@fuzz_settings(300)
+@given(doc=mutated(SCENARIO_BASE), controller=st.sampled_from(["pid", "smc", "ndo-smc"]))
+def test_mutated_scenario_files(capsys, doc, controller):
+    text = _toml(doc)
+    if text is None:
+        return
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "case.toml"
+        path.write_text(text)
+        run_cli(capsys, ["simulate", "--scenario", str(path), "--controller", controller,
+                         "--json", *FAST])
+    finally:
+        shutil.rmtree(folder)
+
+
+@fuzz_settings(200)
+@given(doc=st.dictionaries(st.sampled_from(list(BASE) + ["base", "name", "x"]), values,
+                           max_size=6))
+def test_random_toml_documents(capsys, doc):
+    text = _toml(doc)
+    if text is None:
+        return
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "doc.toml"
+        path.write_text(text)
+        run_cli(capsys, ["simulate", "--scenario", str(path), "--controller", "pid", *FAST])
+    finally:
+        shutil.rmtree(folder)
+
+
+@fuzz_settings(150)
+@given(text=st.text(max_size=200))
+def test_random_text_files(capsys, text):
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "text.toml"
+        path.write_bytes(text.encode("utf-8", errors="replace"))
+        run_cli(capsys, ["compare", "--scenario", str(path), *FAST])
+    finally:
+        shutil.rmtree(folder)
+
+
+KEYS = sorted({".".join(str(p) if isinstance(p, str) else f"[{p}]" for p in path)
+               .replace(".[", "[") for path in _paths(BASE)})
+
+
+@fuzz_settings(300)
+@given(key=st.one_of(st.sampled_from(KEYS), st.text(max_size=20)),
+       value=st.one_of(st.text(max_size=20),
+                       st.sampled_from(["1", "0", "-1", "nan", "inf", "1e400", "[1,2,3,4]",
+                                        "[0.5, 0.5, 0.5, 0.5]", "true", "'sat'", "sat",
+                                        "{a=1}", "[", "\"x\"", "1.5", "0.0", "[]"])))
+def test_random_set_values(capsys, key, value):
+    run_cli(capsys, ["simulate", "--scenario", "paper-fault-accel", "--controller", "ndo-smc",
+                     *FAST, "--set", f"{key}={value}"])
+
+
+SWEEP = {"name": "fuzz", "base": "paper-fault-accel", "controllers": ["pid", "ndo-smc"],
+         "failure_threshold": 0.5, "seeds": 1, "set": {"duration": 0.3},
+         "axes": {"faults.rho[1]": {"linspace": [0.5, 1.0, 2]}, "faults.bias[1]": [0.0, 0.1]}}
+
+
+@fuzz_settings(150)
+@given(doc=mutated(SWEEP))
+def test_mutated_sweep_files(capsys, doc):
+    text = _toml(doc)
+    if text is None:
+        return
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "sweep.toml"
+        path.write_text(text)
+        try:
+            spec = load_sweep(path)
+            small = len(spec.runs()) <= 24 and spec.base.get("duration", 40) <= 2.0
+        except ConfigError:
+            small = True          # the command must reject it the same way
+        if small:
+            run_cli(capsys, ["sweep", str(path), "--out", str(folder / "out"), "--executor",
+                             "local", "--format", "json"])
+    finally:
+        shutil.rmtree(folder)
+
+
+@fuzz_settings(60)
+@given(doc=mutated(SCENARIO_BASE))
+def test_mutated_scenarios_through_check(capsys, doc):
+    text = _toml(doc)
+    if text is None:
+        return
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "case.toml"
+        path.write_text(text)
+        run_cli(capsys, ["check", "--scenario", str(path), "--json"])
+    finally:
+        shutil.rmtree(folder)
+
+
+@fuzz_settings(25)
+@given(doc=mutated(SCENARIO_BASE))
+def test_mutated_scenarios_through_linear(capsys, doc):
+    text = _toml(doc)
+    if text is None:
+        return
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "case.toml"
+        path.write_text(text)
+        code, out, _ = run_cli(capsys, ["linear", "--scenario", str(path), "--json"])
+        assert code in (0, 2)
+        assert code == 2 or "NaN" not in out and "Infinity" not in out
+    finally:
+        shutil.rmtree(folder)
+
+
+def test_nan_and_infinity_never_reach_json(capsys):
+    code, out, _ = run_cli(capsys, ["linear", "--scenario", "paper-fault", "--json"])
+    assert code == 0 and "Infinity" not in out and "NaN" not in out

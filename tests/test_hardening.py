@@ -1,0 +1,180 @@
+"""Extreme but valid scenarios, interrupts, output folders, determinism of the store."""
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftcanalysis.analysis.cached import check, linear_numbers
+from ftcanalysis.cli import main
+from ftcanalysis.metrics import METRIC_NAMES
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulate import STATUS, compare
+
+ROOT = Path(__file__).resolve().parents[1]
+
+EXTREMES = {
+    "no thrust": ["faults.rho=[0.0, 1.0, 1.0, 1.0]"],
+    "no roll moment": ["faults.rho=[1.0, 0.0, 1.0, 1.0]"],
+    "no yaw moment": ["faults.rho=[1.0, 1.0, 1.0, 0.0]"],
+    "all dead": ["faults.rho=[0.0, 0.0, 0.0, 0.0]"],
+    "huge biases": ["faults.bias=[1e6, 1e4, -1e4, 1e5]"],
+    "huge disturbance": ["disturbance_scale=1e8"],
+    "large dt": ["dt=4.0"],
+    "long flight": ["duration=3000.0", "dt=0.01"],
+    "late fault": ["faults.onset=35.0", "faults.bias_units='input'"],
+    "tiny vehicle": ["vehicle.mass=1e-3", "vehicle.Ix=1e-7", "vehicle.Iy=1e-7",
+                     "vehicle.Iz=1e-7"],
+    "printed observer": ["controllers.ndo-smc.observer.sign='printed'"],
+    "wild gains": ["controllers.smc.position.eps=1e3", "controllers.pid.attitude.kp=1e6",
+                   "controllers.ndo-smc.observer.attitude.R=1e3"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXTREMES))
+def test_extreme_scenarios_end_ok_or_diverged_with_finite_metrics(name):
+    s = load_scenario("paper-fault-accel", EXTREMES[name])
+    r = compare(s, traces=False)
+    for i in range(len(r)):
+        assert r.status[i] in STATUS
+        assert 0 <= r.t_end[i] <= s.duration + 1e-9
+        if r.status[i] == "ok":
+            for m in METRIC_NAMES:
+                if not m.startswith(("overshoot", "settling")):
+                    assert np.isfinite(r.metrics[m][i]), (name, r.controllers[i], m)
+        json.dumps(r.run_json(i), allow_nan=True)
+
+
+@pytest.mark.parametrize("name", ["no thrust", "all dead", "huge biases", "tiny vehicle",
+                                  "printed observer"])
+def test_extreme_scenarios_through_the_analyses(name):
+    s = load_scenario("paper-fault-accel", EXTREMES[name])
+    doc = check(s, use_cache=False)
+    assert all(isinstance(c["holds"], bool) for c in doc["conditions"])
+    lin = linear_numbers(s, use_cache=False)
+    assert set(lin["loops"]) == {"x", "y", "z", "roll", "pitch", "yaw"}
+
+
+def _cli(*args):
+    return [sys.executable, str(ROOT / "cli.py"), *args]
+
+
+@pytest.mark.slow
+def test_sigint_during_report_leaves_the_previous_page(tmp_path):
+    out = tmp_path / "report"
+    args = ["report", "--scenario", "paper-fault", "--set", "duration=4.0", "--out", str(out)]
+    assert subprocess.run(_cli(*args), cwd=ROOT, capture_output=True).returncode == 0
+    previous = (out / "index.html").read_bytes()
+    rng = np.random.default_rng(7)
+    for delay in rng.uniform(0.2, 4.0, 5):
+        proc = subprocess.Popen(_cli(*args, "--set", "seed=3"), cwd=ROOT,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode in (0, 130), err
+        if proc.returncode == 130:
+            assert "interrupted" in err and "Traceback" not in err
+        page = (out / "index.html").read_bytes()
+        assert page == previous or page.rstrip().endswith(b"</html>")
+        json.loads((out / "metrics.json").read_text())
+        previous = page
+        assert not list(out.glob(".tmp-*")) or proc.returncode == 130
+
+
+SWEEP = """name = "interrupt"
+base = "paper-fault-accel"
+controllers = ["pid", "smc", "ndo-smc"]
+[set]
+duration = 20.0
+[axes]
+"faults.rho[1]" = { linspace = [0.3, 1.0, 16] }
+"""
+
+
+def _table(path):
+    db = sqlite3.connect(path)
+    try:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        return sorted(db.execute("SELECT * FROM runs").fetchall())
+    finally:
+        db.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("executor", ["local", "process"])
+def test_sigint_during_sweep_then_resume(tmp_path, executor):
+    path = tmp_path / "s.toml"
+    path.write_text(SWEEP)
+    ref = tmp_path / "ref"
+    assert main(["sweep", str(path), "--out", str(ref), "--executor", "local"]) == 0
+    out = tmp_path / "out"
+    args = ["sweep", str(path), "--out", str(out), "--executor", executor, "--chunk-size", "4"]
+    for delay in (1.0, 2.0):
+        extra = ["--resume"] if (out / "results.sqlite").exists() else []
+        proc = subprocess.Popen(_cli(*args, *extra), cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode in (0, 130), err
+        assert "Traceback" not in err
+        if (out / "results.sqlite").exists():
+            _table(out / "results.sqlite")         # sound at every interruption
+    done = subprocess.run(_cli(*args, "--resume"), cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert _table(out / "results.sqlite") == _table(ref / "results.sqlite")
+    assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
+
+
+def test_output_folder_with_other_files_needs_force(tmp_path, capsys):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "thesis.tex").write_text("keep me")
+    base = ["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
+            "duration=0.5", "--out", str(folder)]
+    assert main(base) == 2
+    assert "use --force" in capsys.readouterr().err
+    assert not (folder / "traces.csv").exists()
+    assert main(base + ["--force"]) == 0
+    assert (folder / "thesis.tex").read_text() == "keep me"
+    assert main(["report", "--scenario", "paper-nominal", "--set", "duration=0.5", "--out",
+                 str(folder)]) == 2
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(base[:-1] + [str(afile)]) == 2
+    assert "not a folder" in capsys.readouterr().err
+
+
+def test_interrupt_message_and_code(monkeypatch, capsys):
+    import ftcanalysis.cli as cli
+
+    def boom(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(cli._COMMANDS, "compare", boom)
+    assert main(["compare", "--scenario", "paper-nominal"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+def test_help_exits_0_and_usage_errors_are_one_line(capsys):
+    assert main(["--help"]) == 0
+    assert main(["simulate", "--scenario"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "expected one argument" in err
+
+
+def test_nothing_is_evaluated_from_input(tmp_path, capsys):
+    marker = tmp_path / "pwned"
+    payload = f"__import__('os').system('touch {marker}')"
+    assert main(["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
+                 f"duration={payload}"]) == 2
+    assert not marker.exists()
+    capsys.readouterr()
