@@ -20,11 +20,27 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def _add_common(p, json_help="print one JSON document on stdout and nothing else"):
+def _add_set(p, help="override a scenario key with a TOML value, e.g. faults.rho[1]=0.5"):
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key with a TOML value, e.g. faults.rho[1]=0.5")
-    p.add_argument("--json", action="store_true", help=json_help)
+                   help=help)
+
+
+def _add_json(p):
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON document on stdout and nothing else")
+
+
+def _add_common(p):
+    _add_set(p)
+    _add_json(p)
     p.add_argument("--strict", action="store_true", help="exit with code 1 if a run diverges")
+
+
+def _add_analysis(p):
+    p.add_argument("--scenario", default="paper-nominal",
+                   help="built-in name or scenario TOML file (default paper-nominal)")
+    _add_set(p)
+    _add_json(p)
 
 
 def _parser():
@@ -37,8 +53,7 @@ def _parser():
                         "study)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default reports/paper)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a key in every scenario")
+    _add_set(p, help="override a key in every scenario")
     p.add_argument("--force", action="store_true",
                    help="write into --out even if it holds files other than a previous report")
 
@@ -75,23 +90,13 @@ def _parser():
     _add_common(p)
 
     p = sub.add_parser("check", help="symbolic conditions and observer checks for a scenario")
-    p.add_argument("--scenario", default="paper-nominal",
-                   help="built-in name or scenario TOML file (default paper-nominal)")
+    _add_analysis(p)
     p.add_argument("--from-trace", action="store_true",
                    help="bound the estimation error by an NDO-SMC simulation of the scenario "
                         "instead of the observer's linear analysis")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key with a TOML value")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON document on stdout and nothing else")
 
     p = sub.add_parser("linear", help="python-control analysis of the loops and observers")
-    p.add_argument("--scenario", default="paper-nominal",
-                   help="built-in name or scenario TOML file (default paper-nominal)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key with a TOML value")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON document on stdout and nothing else")
+    _add_analysis(p)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -393,7 +398,8 @@ def _cmd_sweep(args):
     return 0
 
 
-_COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate, "compare": _cmd_compare, "check": _cmd_check,
+_COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate,
+             "compare": _cmd_compare, "check": _cmd_check,
              "linear": _cmd_linear, "scenarios": _cmd_scenarios}
 
 

@@ -128,7 +128,8 @@ class PIDGains(_Packable):
     i_limit: float = param(3.0, "m/s^2 or rad/s^2", "clamp of the integral term", ge=0)
 
 
-#: Documented PID attitude defaults: poles of s^3 + 20 s^2 + 150 s + 250 (about -2.28, -8.86 ± 5.58j).
+#: Documented PID attitude defaults: poles of s^3 + 20 s^2 + 150 s + 250
+#: (about -2.28 and -8.86 ± 5.58j rad/s).
 PID_ATTITUDE_DEFAULT = PIDGains(kp=150.0, ki=250.0, kd=20.0, i_limit=100.0)
 
 

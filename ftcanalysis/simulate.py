@@ -208,7 +208,7 @@ class SimResult:
         return {name: data[:, j] for j, name in enumerate(TRACE_NAMES)}
 
     def run_json(self, i=0):
-        """JSON-ready dict of run ``i`` (DESIGN.md: scenario, controller, status, t_end, metrics)."""
+        """JSON-ready dict of run ``i``: scenario, controller, status, t_end, metrics."""
         return {
             "scenario": self.scenarios[i].name,
             "controller": self.controllers[i],

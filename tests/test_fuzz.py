@@ -104,6 +104,20 @@ def _toml(doc):
         return None
 
 
+def run_file(capsys, content, argv):
+    """Write ``content`` (a dict as TOML, or text) to a fresh file; run ``argv(path, folder)``."""
+    text = _toml(content) if isinstance(content, dict) else content
+    if text is None:
+        return None
+    folder = Path(tempfile.mkdtemp())
+    try:
+        path = folder / "case.toml"
+        path.write_bytes(text.encode("utf-8", errors="replace"))
+        return run_cli(capsys, argv(str(path), folder))
+    finally:
+        shutil.rmtree(folder)
+
+
 SCENARIO_BASE = {**BASE, "name": "fuzz",
                  "disturbances": [{"channel": "z", "kind": "sine", "amplitude": 0.1,
                                    "omega": 0.5}]}
@@ -112,45 +126,22 @@ SCENARIO_BASE = {**BASE, "name": "fuzz",
 @fuzz_settings(300)
 @given(doc=mutated(SCENARIO_BASE), controller=st.sampled_from(["pid", "smc", "ndo-smc"]))
 def test_mutated_scenario_files(capsys, doc, controller):
-    text = _toml(doc)
-    if text is None:
-        return
-    folder = Path(tempfile.mkdtemp())
-    try:
-        path = folder / "case.toml"
-        path.write_text(text)
-        run_cli(capsys, ["simulate", "--scenario", str(path), "--controller", controller,
-                         "--json", *FAST])
-    finally:
-        shutil.rmtree(folder)
+    run_file(capsys, doc, lambda path, _: ["simulate", "--scenario", path, "--controller",
+                                           controller, "--json", *FAST])
 
 
 @fuzz_settings(200)
 @given(doc=st.dictionaries(st.sampled_from(list(BASE) + ["base", "name", "x"]), values,
                            max_size=6))
 def test_random_toml_documents(capsys, doc):
-    text = _toml(doc)
-    if text is None:
-        return
-    folder = Path(tempfile.mkdtemp())
-    try:
-        path = folder / "doc.toml"
-        path.write_text(text)
-        run_cli(capsys, ["simulate", "--scenario", str(path), "--controller", "pid", *FAST])
-    finally:
-        shutil.rmtree(folder)
+    run_file(capsys, doc, lambda path, _: ["simulate", "--scenario", path, "--controller",
+                                           "pid", *FAST])
 
 
 @fuzz_settings(150)
 @given(text=st.text(max_size=200))
 def test_random_text_files(capsys, text):
-    folder = Path(tempfile.mkdtemp())
-    try:
-        path = folder / "text.toml"
-        path.write_bytes(text.encode("utf-8", errors="replace"))
-        run_cli(capsys, ["compare", "--scenario", str(path), *FAST])
-    finally:
-        shutil.rmtree(folder)
+    run_file(capsys, text, lambda path, _: ["compare", "--scenario", path, *FAST])
 
 
 KEYS = sorted({".".join(str(p) if isinstance(p, str) else f"[{p}]" for p in path)
@@ -176,55 +167,35 @@ SWEEP = {"name": "fuzz", "base": "paper-fault-accel", "controllers": ["pid", "nd
 @fuzz_settings(150)
 @given(doc=mutated(SWEEP))
 def test_mutated_sweep_files(capsys, doc):
-    text = _toml(doc)
-    if text is None:
-        return
-    folder = Path(tempfile.mkdtemp())
-    try:
-        path = folder / "sweep.toml"
-        path.write_text(text)
+    def argv(path, folder):
         try:
             spec = load_sweep(path)
             small = len(spec.runs()) <= 24 and spec.base.get("duration", 40) <= 2.0
         except ConfigError:
             small = True          # the command must reject it the same way
-        if small:
-            run_cli(capsys, ["sweep", str(path), "--out", str(folder / "out"), "--executor",
-                             "local", "--format", "json"])
-    finally:
-        shutil.rmtree(folder)
+        if not small:             # valid but long: validation is what was fuzzed
+            return ["sweep", path, "--out", str(folder / "out"), "--executor", "local",
+                    "--resume", "--force"]          # a usage error, exit 2, nothing run
+        return ["sweep", path, "--out", str(folder / "out"), "--executor", "local",
+                "--format", "json"]
+
+    run_file(capsys, doc, argv)
 
 
 @fuzz_settings(60)
 @given(doc=mutated(SCENARIO_BASE))
 def test_mutated_scenarios_through_check(capsys, doc):
-    text = _toml(doc)
-    if text is None:
-        return
-    folder = Path(tempfile.mkdtemp())
-    try:
-        path = folder / "case.toml"
-        path.write_text(text)
-        run_cli(capsys, ["check", "--scenario", str(path), "--json"])
-    finally:
-        shutil.rmtree(folder)
+    run_file(capsys, doc, lambda path, _: ["check", "--scenario", path, "--json"])
 
 
 @fuzz_settings(25)
 @given(doc=mutated(SCENARIO_BASE))
 def test_mutated_scenarios_through_linear(capsys, doc):
-    text = _toml(doc)
-    if text is None:
-        return
-    folder = Path(tempfile.mkdtemp())
-    try:
-        path = folder / "case.toml"
-        path.write_text(text)
-        code, out, _ = run_cli(capsys, ["linear", "--scenario", str(path), "--json"])
+    result = run_file(capsys, doc, lambda path, _: ["linear", "--scenario", path, "--json"])
+    if result is not None:
+        code, out, _ = result
         assert code in (0, 2)
         assert code == 2 or "NaN" not in out and "Infinity" not in out
-    finally:
-        shutil.rmtree(folder)
 
 
 def test_nan_and_infinity_never_reach_json(capsys):

@@ -1,7 +1,6 @@
 """Extreme but valid scenarios, interrupts, output folders, determinism of the store."""
 
 import json
-import os
 import signal
 import sqlite3
 import subprocess

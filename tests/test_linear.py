@@ -15,7 +15,7 @@ from ftcanalysis.analysis import linear as la
 from ftcanalysis.analysis.cached import linear_numbers
 from ftcanalysis.model import symbolic
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import compare, simulate
+from ftcanalysis.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 HOVER = ["trajectory.kind='hover'", "trajectory.position=[0.0, 0.0, 0.0]"]

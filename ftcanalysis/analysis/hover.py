@@ -5,7 +5,8 @@ Holding hover against the faults ``u = rho U + alpha f`` and constant disturbanc
 needs, after the fault's onset:
 
 * z: thrust ``U1 = m (g - d3c - f1/m) / rho1``, so ``D_z = g - U1 / m``;
-* roll, pitch, yaw: ``U_i / I_i = -(f_i / I_i + d_c) / rho_i``, so ``D_i = (f_i / I_i + d_c) / rho_i``;
+* roll, pitch, yaw: ``U_i / I_i = -(f_i / I_i + d_c) / rho_i``, so
+  ``D_i = (f_i / I_i + d_c) / rho_i``;
 * x, y: the horizontal force scales with the thrust ratio ``kappa = (rho1 U1 + f1) / U1``, so
   ``D = d_c / kappa``.
 

@@ -35,7 +35,8 @@ from ..observers import sign_coefficient
 from .hover import hover_disturbance
 
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
-           "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis", "LinearAnalysis",
+           "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
+           "LinearAnalysis",
            "SWITCHING_TREATMENT", "ACTUATOR"]
 
 #: Which actuator's effectiveness ``rho_i`` acts on each channel (thrust for x, y and z).
@@ -137,7 +138,8 @@ def controller(ch, name, scenario):
     obs = specs.ndo_smc.observer
     o = obs.position if position else obs.attitude
     k, sigma = o.R * o.a1 * o.w1, sign_coefficient(obs.sign)
-    # xhat' = -a v + U + Dhat with U = static (q, v) - Dhat; Dhat' = k (v - xhat) + sigma R a2 w2 Dhat
+    # xhat' = -a v + U + Dhat with U = static(q, v) - Dhat;
+    # Dhat' = k (v - xhat) + sigma R a2 w2 Dhat
     Ak = np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]])
     Bk = np.array([[static[0, 0], static[0, 1] - a], [0.0, k]])
     return ct.ss(Ak, Bk, [[0.0, -1.0]], static, inputs=["q", "v"], outputs=["U"],

@@ -75,7 +75,7 @@ def summarize(spec, rows, columns):
                                          for s in unique_seeds])
         per[c] = doc
     axes = []
-    for j, (key, values) in enumerate(spec.axes):
+    for key, values in spec.axes:
         col = columns.index(f"axis:{key}")
         axis_vals = [r[col] for r in rows]
         entry = {"key": key, "values": [v if isinstance(v, (int, float, str)) else str(v)

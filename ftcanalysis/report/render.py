@@ -160,8 +160,9 @@ def _notes(study):
         if res.status[k] == "ok":
             tr = res.trace(k)
             late = tr["t"] >= study.scenarios[i].transient
-            err = ", ".join(f"{c} {np.sqrt(np.mean((tr[f'D_{c}'] - tr[f'Dhat_{c}'])[late] ** 2)):.3g}"
-                            for c in ("x", "y", "z", "roll", "pitch", "yaw"))
+            rms = {c: np.sqrt(np.mean((tr[f"D_{c}"] - tr[f"Dhat_{c}"])[late] ** 2))
+                   for c in ("x", "y", "z", "roll", "pitch", "yaw")}
+            err = ", ".join(f"{c} {v:.3g}" for c, v in rms.items())
             measured["Observer variable"] = (
                 "paper-fault-accel, NDO-SMC, RMS of D - Dhat after the transient "
                 f"(m/s^2, rad/s^2): {err}.")
