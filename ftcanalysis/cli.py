@@ -286,9 +286,13 @@ def _cmd_linear(args):
                          _fmt(m["phase_margin_deg"], 3), _fmt(m["crossover_rad_s"], 3),
                          _fmt(m["delay_margin_s"], 3), _fmt(m["bandwidth_rad_s"], 3),
                          _fmt(m["peak_sensitivity"], 3), _fmt(m["rho_min"], 3),
-                         _fmt(m["rho_min_with_bias"], 3), pred or "-"])
+                         _fmt(m["rho_min_with_bias"], 3),
+                         _fmt(m.get("rho_min_attitude"), 3), pred or "-"])
     print(_table(["channel", "controller", "GM", "GM_low", "PM[deg]", "w_c[rad/s]", "DM[s]",
-                  "BW[rad/s]", "Ms", "rho_min", "rho_min_bias", "error amp @ rad/s"], rows))
+                  "BW[rad/s]", "Ms", "rho_min", "rho_min_bias", "rho_att", "error amp @ rad/s"],
+                 rows))
+    print("\nrho_att: effectiveness of the roll (y) or pitch (x) moment below which the "
+          "horizontal cascade goes unstable")
     print()
     for loop_name, o in doc["observer"].items():
         poles = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in o["poles"])

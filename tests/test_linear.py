@@ -132,6 +132,23 @@ def test_simulator_loses_stability_near_rho_min():
     assert r.status[1] != "ok" or grow[-500:].max() > 2 * grow[early].max()
 
 
+def test_cascade_rho_min_against_the_simulator():
+    """y under PID through a roll actuator of effectiveness rho: 5 % above the cascade's
+    rho_min a 0.3 m step settles, 5 % below it does not (it grows to a limit cycle)."""
+    base = load_scenario("paper-nominal")
+    rho = la.cascade_rho_min("y", "pid", base)
+    assert 0.1 < rho < 0.4
+    step = ["trajectory.kind='hover'", "trajectory.position=[0.0, 0.3, 0.0]", "duration=60.0"]
+    runs = [load_scenario("paper-nominal", step + [f"faults.rho[1]={rho * f}"])
+            for f in (1.05, 0.95)]
+    r = simulate(runs, "pid", traces=True, trace_every=100)
+    above, below = (np.abs(r.trace(i)["y"] - 0.3) for i in (0, 1))
+    t = r.trace(0)["t"]
+    early, late = (t >= 10) & (t < 20), t >= 50
+    assert above[late].max() < 0.1 * above[early].max()
+    assert below[late].max() > 1.5 * below[early].max()
+
+
 def test_ftc_linear_json_and_bad_input():
     p = subprocess.run([sys.executable, str(ROOT / "cli.py"), "linear", "--scenario",
                         "paper-fault", "--json"], capture_output=True, text=True, cwd=ROOT)

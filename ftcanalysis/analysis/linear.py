@@ -37,7 +37,7 @@ from .hover import hover_disturbance
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
            "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
            "LinearAnalysis",
-           "SWITCHING_TREATMENT", "ACTUATOR"]
+           "SWITCHING_TREATMENT", "ACTUATOR", "cascade_rho_min", "DRIVING_ANGLE"]
 
 #: Which actuator's effectiveness ``rho_i`` acts on each channel (thrust for x, y and z).
 ACTUATOR = {"x": 0, "y": 0, "z": 0, "roll": 1, "pitch": 2, "yaw": 3}
@@ -170,9 +170,11 @@ def _rho_min(plant, ctrl):
     The closed-loop matrix is affine in rho (the plant has no feed-through), so it is built
     twice with python-control and interpolated.
     """
-    a0 = np.asarray(closed_loop(plant, ctrl, 0.0).A)
-    a1 = np.asarray(closed_loop(plant, ctrl, 1.0).A)
+    return _rho_min_affine(np.asarray(closed_loop(plant, ctrl, 0.0).A),
+                           np.asarray(closed_loop(plant, ctrl, 1.0).A))
 
+
+def _rho_min_affine(a0, a1):
     def stable(rho):
         return float(np.max(np.linalg.eigvals(a0 + rho * (a1 - a0)).real)) < _STABLE_TOL
 
@@ -187,6 +189,66 @@ def _rho_min(plant, ctrl):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if not stable(mid) else (lo, mid)
     return float(hi)
+
+
+#: The attitude channel through which each horizontal channel is driven.
+DRIVING_ANGLE = {"x": "pitch", "y": "roll"}
+
+
+def _attitude_tracker(att, name, scenario):
+    """Attitude law with its reference feed-forward: inputs r, r', r'', q, q'; output U."""
+    ct = _ct()
+    specs = scenario.controllers
+    a = _drag(att, scenario.vehicle)
+    names = dict(inputs=["r", "rd", "rdd", "aq", "av"], outputs=["Ua"])
+    if name == "pid":
+        g = specs.pid.attitude
+        # U = r'' + kp (r - q) + kd (r' - q') + ki xi, xi' = r - q
+        return ct.ss([[0.0]], [[1.0, 0.0, 0.0, -1.0, 0.0]], [[g.ki]],
+                     [[g.kp, g.kd, 1.0, -g.kp, -g.kd]], **names)
+    c = (specs.ndo_smc if name == "ndo-smc" else specs.smc).attitude.c
+    static = np.array([[0.0, c, 1.0, 0.0, a - c]])       # U = r'' + a q' + c (r' - q')
+    if name == "smc":
+        return ct.ss([], np.zeros((0, 5)), np.zeros((1, 0)), static, **names)
+    obs = specs.ndo_smc.observer
+    o = obs.attitude
+    k, sigma = o.R * o.a1 * o.w1, sign_coefficient(obs.sign)
+    Bk = np.array([static[0] + np.array([0, 0, 0, 0, -a]), [0, 0, 0, 0, k]])
+    return ct.ss([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]], Bk, [[0.0, -1.0]], static,
+                 **names)
+
+
+def cascade_rho_min(ch, name, scenario):
+    """Smallest effectiveness of the attitude actuator that keeps a horizontal cascade stable.
+
+    The x (y) loop drives the pitch (roll) loop through the allocation and the command filter;
+    here the attitude loop is not ideal but the channel's own linear attitude law with its
+    feed-forward, behind an actuator of effectiveness rho. Angles are scaled by g so that the
+    whole cascade is in acceleration units.
+    """
+    ct = _ct()
+    att = DRIVING_ANGLE[ch]
+    K = controller(ch, name, scenario)
+    pos_ctrl = ct.ss(K.A, K.B, K.C, K.D, inputs=["xq", "xv"], outputs=["U"], name="pos")
+    w, z = scenario.command_filter.omega, scenario.command_filter.zeta
+    filt = ct.ss([[0, 1], [-w * w, -2 * z * w]], [[0], [w * w]],
+                 [[1, 0], [0, 1], [-w * w, -2 * z * w]], [[0], [0], [w * w]],
+                 inputs=["U"], outputs=["r", "rd", "rdd"], name="filter")
+    tracker = _attitude_tracker(att, name, scenario)
+    a_att, a_pos = _drag(att, scenario.vehicle), _drag(ch, scenario.vehicle)
+    att_plant = ct.ss([[0, 1], [0, -a_att]], [[0], [1]], np.eye(2), np.zeros((2, 1)),
+                      inputs=["ua"], outputs=["aq", "av"], name="attitude")
+    pos_plant = ct.ss([[0, 1], [0, -a_pos]], [[0, 0], [1, 1]], np.eye(2), np.zeros((2, 2)),
+                      inputs=["aq", "d"], outputs=["xq", "xv"], name="position")
+
+    def closed(rho):
+        act = ct.ss([], np.zeros((0, 1)), np.zeros((1, 0)), [[rho]], inputs=["Ua"],
+                    outputs=["ua"], name="actuator")
+        return np.asarray(ct.interconnect([pos_ctrl, filt, tracker, act, att_plant, pos_plant],
+                                          inputs=["d"], outputs=["xq"],
+                                          check_unused=False).A)
+
+    return _rho_min_affine(closed(0.0), closed(1.0))
 
 
 def loop_margins(L, plant, ctrl):
@@ -343,6 +405,8 @@ def linear_analysis(scenario, controllers=tuple(CONTROLLERS)):
             out.closed_loops[ch][name] = cl
             doc = loop_margins(L, plant, K)
             doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
+            if ch in DRIVING_ANGLE:
+                doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario)
             e_of_d = cl[1, 0]
             gains = {w: float(np.abs(e_of_d(1j * w))) for w in freqs}
             doc["disturbance_gain"] = {f"{w:g}": g for w, g in gains.items()}

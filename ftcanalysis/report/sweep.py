@@ -5,7 +5,7 @@ import os
 import numpy as np
 
 from .._config import build
-from ..analysis.linear import ACTUATOR
+from ..analysis.linear import ACTUATOR, DRIVING_ANGLE
 from ..scenarios import Scenario
 from ..simulate import write_atomic
 from .plots import COLORS, _figure, to_svg
@@ -17,7 +17,8 @@ __all__ = ["render_sweep", "linear_rho_min"]
 def linear_rho_min(spec, key):
     """``{controller: rho_min}`` of the linear layer for an axis ``faults.rho[i]``, else None.
 
-    The largest ``rho_min`` over the channels that actuator drives (thrust: x, y, z).
+    The largest ``rho_min`` over the loops that actuator drives (thrust: x, y, z) and over the
+    horizontal cascades that go through the angle it moves (roll: y, pitch: x).
     """
     if not key.startswith("faults.rho["):
         return None
@@ -28,9 +29,15 @@ def linear_rho_min(spec, key):
     from ..analysis.cached import linear_numbers
 
     doc = linear_numbers(build(Scenario, spec.base))
-    channels = [ch for ch, i in ACTUATOR.items() if i == index]
-    return {c: max(doc["loops"][ch][c]["rho_min"] for ch in channels)
-            for c in spec.controllers}
+    loops = doc["loops"]
+    out = {}
+    for c in spec.controllers:
+        # the loops this actuator drives, and the horizontal cascades through its angle
+        values = [loops[ch][c]["rho_min"] for ch, i in ACTUATOR.items() if i == index]
+        values += [loops[h][c]["rho_min_attitude"] for h, angle in DRIVING_ANGLE.items()
+                   if ACTUATOR[angle] == index]
+        out[c] = max(values)
+    return out
 
 
 def _figures(spec, summary):
