@@ -16,6 +16,12 @@ _LAZY = {
     "compare": "simulate",
     "SimResult": "simulate",
     "CONTROLLERS": "controllers",
+    "check": "analysis.cached",
+    "linear_analysis": "analysis.linear",
+    "load_sweep": "batch",
+    "run_sweep": "batch",
+    "run_study": "report",
+    "render_report": "report",
 }
 
 __all__ = ["__version__", *_LAZY]
