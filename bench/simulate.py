@@ -55,9 +55,8 @@ def continuous_closed_loop(scenario):
 
 
 def reference_times(duration):
-    from scipy.integrate import solve_ivp
-
     import control as ct
+    from scipy.integrate import solve_ivp
 
     scenario = load_scenario(SCENARIO, [f"duration={duration}"])
     rhs, X0 = continuous_closed_loop(scenario)

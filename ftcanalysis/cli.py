@@ -8,7 +8,7 @@ Heavy modules (numba kernels) are imported only by the commands that need them.
 import argparse
 import sys
 
-from ._jsonio import dumps
+from ._output import dumps
 
 __all__ = ["main", "run"]
 
@@ -192,9 +192,10 @@ def _cmd_scenarios(args):
 
 
 def _cmd_simulate(args):
+    from ._output import write_json
     from .controllers import CONTROLLERS
     from .scenarios import ConfigError, load_scenario
-    from .simulate import simulate, write_json
+    from .simulate import simulate
 
     if args.controller not in CONTROLLERS:
         _controllers(args.controller)
@@ -202,7 +203,7 @@ def _cmd_simulate(args):
         raise ConfigError([f"--trace-every: must be >= 1 (got {args.trace_every})"])
     scenario = load_scenario(args.scenario, args.overrides)
     if args.out:
-        from ._outdir import SIMULATE_FILES, check_out_dir
+        from ._output import SIMULATE_FILES, check_out_dir
 
         check_out_dir(args.out, SIMULATE_FILES, args.force)
     result = simulate(scenario, args.controller, traces=bool(args.out),
@@ -327,7 +328,7 @@ def _cmd_report(args):
 
         raise ConfigError(problems)
     out = args.out or os.path.join("reports", "paper")
-    from ._outdir import REPORT_FILES, check_out_dir
+    from ._output import REPORT_FILES, check_out_dir
 
     check_out_dir(out, REPORT_FILES, args.force)
 
@@ -368,7 +369,7 @@ def _cmd_sweep(args):
         raise ConfigError(problems)
     spec = load_sweep(args.file)
     out = args.out or os.path.join("reports", "sweeps", spec.name)
-    from ._outdir import SWEEP_FILES, check_out_dir
+    from ._output import SWEEP_FILES, check_out_dir
 
     check_out_dir(out, SWEEP_FILES, args.force)
     try:

@@ -12,8 +12,18 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ._config import (ConfigError, build, check, format_value, get_key, line_safe, merge,
-                      parse_key, set_key, to_dict)
+from ._config import (
+    ConfigError,
+    build,
+    check,
+    format_value,
+    get_key,
+    line_safe,
+    merge,
+    parse_key,
+    set_key,
+    to_dict,
+)
 from .controllers import ControllerSpecs
 from .disturbances import Disturbance
 from .faults import FaultSpec

@@ -11,18 +11,25 @@ passes the tilt limit, or its position is farther from the reference than the bo
 grow with duration); traces are recorded only when asked for.
 """
 
-import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 from numba import prange
 
 from ._jit import cached_njit, njit
-from ._jsonio import dumps
+from ._output import write_atomic
 from .controllers import CONTROLLERS, pack_gains
-from .controllers.cascade import (N_COUT, N_CSTATE, N_WORK, OUT_BU, OUT_CMD, OUT_DHAT, OUT_S,
-                                  OUT_U, control_step)
+from .controllers.cascade import (
+    N_COUT,
+    N_CSTATE,
+    N_WORK,
+    OUT_BU,
+    OUT_CMD,
+    OUT_DHAT,
+    OUT_S,
+    OUT_U,
+    control_step,
+)
 from .disturbances import N_TERM_FIELDS, evaluate, terms
 from .faults import apply_fault
 from .metrics import N_ACC, accumulate, finalize, nested
@@ -225,29 +232,6 @@ class SimResult:
         for row in zip(*columns):
             lines.append(",".join("" if not np.isfinite(v) else repr(float(v)) for v in row))
         write_atomic(path, "\n".join(lines) + "\n")
-
-
-def write_atomic(path, text):
-    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_json(path, doc):
-    """Write a JSON document atomically (strict JSON, sorted keys, two-space indent)."""
-    write_atomic(path, dumps(doc))
 
 
 def _pack(scenarios, controllers):

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from conftest import position_rmse
 from scipy.integrate import solve_ivp
 
-from conftest import position_rmse
 from ftcanalysis.controllers.cascade import N_CSTATE
 from ftcanalysis.metrics import METRIC_NAMES, from_traces
 from ftcanalysis.model.state import N_STATES, STATE_NAMES

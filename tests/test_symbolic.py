@@ -14,8 +14,12 @@ from ftcanalysis.analysis import lyapunov as ly
 from ftcanalysis.analysis.cached import check
 from ftcanalysis.model import symbolic
 from ftcanalysis.model.dynamics import rhs
-from ftcanalysis.params import PAPER_ATTITUDE_OBSERVER, ObserverGains, SMCAttitudeGains
-from ftcanalysis.params import VehicleParams
+from ftcanalysis.params import (
+    PAPER_ATTITUDE_OBSERVER,
+    ObserverGains,
+    SMCAttitudeGains,
+    VehicleParams,
+)
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulate import simulate
 

@@ -22,10 +22,10 @@ import time
 from dataclasses import dataclass
 
 from .._config import build
-from .._jsonio import dumps
+from .._output import dumps, write_atomic
 from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
-from ..simulate import simulate, write_atomic
+from ..simulate import simulate
 from .store import ResultStore, StoreError
 from .summary import summarize
 

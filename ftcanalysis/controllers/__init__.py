@@ -10,8 +10,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..observers import ObserverSpec, sign_coefficient
-from ..params import (PID_ATTITUDE_DEFAULT, CommandFilter, PIDGains, SMCAttitudeGains,
-                      SMCPositionGains, param)
+from ..params import (
+    PID_ATTITUDE_DEFAULT,
+    CommandFilter,
+    PIDGains,
+    SMCAttitudeGains,
+    SMCPositionGains,
+    param,
+)
 from .smc import SWITCHING
 
 __all__ = ["CONTROLLERS", "ControllerSpecs", "PIDSpec", "SMCSpec", "NDOSMCSpec", "pack_gains",

@@ -15,8 +15,18 @@ import numpy as np
 from .._jit import njit
 from ..model.dynamics import drift
 from ..observers import ndo_update
-from . import (G_CODE, G_FILTER, G_OBS_ATT, G_OBS_POS, G_PID_ATT, G_PID_POS, G_SIGMA,
-               G_SMC_ATT, G_SMC_POS, G_SWITCH)
+from . import (
+    G_CODE,
+    G_FILTER,
+    G_OBS_ATT,
+    G_OBS_POS,
+    G_PID_ATT,
+    G_PID_POS,
+    G_SIGMA,
+    G_SMC_ATT,
+    G_SMC_POS,
+    G_SWITCH,
+)
 from .allocation import allocate, filter_output, filter_update
 from .pid import pid_law
 from .smc import attitude_law, position_law

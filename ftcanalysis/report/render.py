@@ -14,8 +14,7 @@ import numpy as np
 
 from .. import __version__
 from .._config import to_toml
-from .._jsonio import dumps, plain
-from ..simulate import write_atomic
+from .._output import dumps, plain, write_atomic
 from . import paper
 from .plots import bode_figures, scenario_figures
 

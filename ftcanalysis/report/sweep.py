@@ -5,9 +5,9 @@ import os
 import numpy as np
 
 from .._config import build
+from .._output import write_atomic
 from ..analysis.linear import ACTUATOR, DRIVING_ANGLE
 from ..scenarios import Scenario
-from ..simulate import write_atomic
 from .plots import COLORS, _figure, to_svg
 from .render import environment, versions
 

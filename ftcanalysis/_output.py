@@ -1,0 +1,90 @@
+"""Everything the toolkit writes: strict JSON, atomic files, output folders it may use.
+
+* JSON: sorted keys, two-space indent, strict (no NaN / Infinity): non-finite floats become
+  ``null``; the documents say per key what ``null`` means (a metric that does not apply, an
+  infinite margin, a range that does not end).
+* Files are written atomically (a temporary file in the same folder, then ``os.replace``): an
+  interrupted write leaves the previous complete file or none.
+* A command's output folder may hold nothing but that command's own outputs (and the temporary
+  files of an interrupted write); anything else needs ``--force``, which still only writes the
+  command's own file names and never deletes other files.
+"""
+
+import json
+import math
+import os
+import tempfile
+
+from ._config import ConfigError
+
+__all__ = ["plain", "dumps", "write_atomic", "write_json", "check_out_dir", "REPORT_FILES",
+           "SIMULATE_FILES", "SWEEP_FILES"]
+
+REPORT_FILES = frozenset({"index.html", "metrics.json"})
+SIMULATE_FILES = frozenset({"traces.csv", "metrics.json"})
+SWEEP_FILES = frozenset({"results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
+                         "results.sqlite-journal", "results.csv", "summary.json", "index.html"})
+
+
+def plain(doc):
+    """``doc`` with every non-finite float replaced by None and NumPy scalars made Python."""
+    if isinstance(doc, dict):
+        return {str(k): plain(v) for k, v in doc.items()}
+    if isinstance(doc, (list, tuple)):
+        return [plain(v) for v in doc]
+    if isinstance(doc, bool) or doc is None or isinstance(doc, str):
+        return doc
+    if hasattr(doc, "item"):        # NumPy scalar
+        doc = doc.item()
+    if isinstance(doc, float) and not math.isfinite(doc):
+        return None
+    return doc
+
+
+def dumps(doc):
+    """Strict JSON text of ``doc`` (ends with a newline)."""
+    return json.dumps(plain(doc), indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def write_atomic(path, text):
+    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the usual permissions
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path, doc):
+    """Write a JSON document atomically (strict JSON, sorted keys, two-space indent)."""
+    write_atomic(path, dumps(doc))
+
+
+def check_out_dir(path, own, force, flag="--out"):
+    """Raise ``ConfigError`` when ``path`` cannot take the outputs named in ``own``."""
+    if not os.path.exists(path):
+        parent = os.path.dirname(os.path.abspath(path))
+        while not os.path.exists(parent):
+            parent = os.path.dirname(parent)
+        if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+            raise ConfigError([f"{path}: {flag}: cannot create the folder ({parent} is not a "
+                               "writable folder)"])
+        return
+    if not os.path.isdir(path):
+        raise ConfigError([f"{path}: {flag}: exists and is not a folder"])
+    foreign = sorted(e for e in os.listdir(path) if e not in own and not e.startswith(".tmp-"))
+    if foreign and not force:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise ConfigError([f"{path}: {flag}: holds files that are not this command's output "
+                           f"({shown}); use --force to write there anyway"])
+    if not os.access(path, os.W_OK):
+        raise ConfigError([f"{path}: {flag}: folder is not writable"])
