@@ -13,7 +13,7 @@ import re
 import typing
 
 __all__ = ["ConfigError", "check", "build", "to_dict", "merge", "parse_key", "set_key",
-           "get_key", "format_value"]
+           "format_value", "line_safe", "to_toml"]
 
 
 class ConfigError(Exception):
@@ -254,11 +254,6 @@ def set_key(data, tokens, value):
     elif not isinstance(node, dict):
         raise KeyError("not a table")
     node[last] = value
-
-
-def get_key(data, tokens):
-    """Value at a parsed key path (``KeyError`` when absent)."""
-    return _step(_walk(data, tokens, create=False), tokens[-1], create=False)
 
 
 _BARE = re.compile(r"^[A-Za-z0-9_\-]+$")

@@ -13,7 +13,7 @@ import numpy as np
 from ._jit import njit
 from .params import VehicleParams, param
 
-__all__ = ["FaultSpec", "apply_fault", "N_FAULT_PARAMS"]
+__all__ = ["FaultSpec", "apply_fault"]
 
 _INPUTS = 4
 
@@ -43,9 +43,6 @@ class FaultSpec:
         active = np.asarray(self.active, dtype=np.float64)
         return np.concatenate([np.asarray(self.rho, dtype=np.float64),
                                active * self.bias_input(vehicle), [self.onset]])
-
-
-N_FAULT_PARAMS = 2 * _INPUTS + 1
 
 
 @njit

@@ -9,7 +9,7 @@ Each dataclass has a ``pack()`` method returning a float64 vector in the order o
 compiled kernels index those vectors with the ``*_FIELDS`` tuples defined here.
 """
 
-from dataclasses import astuple, dataclass, field, fields
+from dataclasses import astuple, dataclass, field
 
 import numpy as np
 
@@ -22,7 +22,6 @@ __all__ = [
     "PIDGains",
     "CommandFilter",
     "PAPER_VEHICLE",
-    "field_index",
 ]
 
 
@@ -48,11 +47,6 @@ class _Packable:
     def pack(self):
         """The fields as a float64 vector, in declaration order."""
         return np.array(astuple(self), dtype=np.float64)
-
-
-def field_index(cls):
-    """Map of field name to position in ``cls().pack()``."""
-    return {f.name: i for i, f in enumerate(fields(cls))}
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,6 @@ from ._config import (
     build,
     check,
     format_value,
-    get_key,
     line_safe,
     merge,
     parse_key,
@@ -31,7 +30,7 @@ from .params import CommandFilter, VehicleParams, param
 from .trajectory import TrajectorySpec
 
 __all__ = ["Scenario", "DivergenceLimits", "BUILTINS", "builtin_names", "load_scenario",
-           "parse_overrides", "get_value", "ConfigError", "MAX_STEPS"]
+           "parse_overrides", "ConfigError", "MAX_STEPS"]
 
 #: Upper bound on the time steps of one run (duration / dt).
 MAX_STEPS = 20_000_000
@@ -264,7 +263,3 @@ def _cross_check(s):
                                f"(got {s.n_steps})"))
     return problems
 
-
-def get_value(scenario, key):
-    """Value of a dotted key in a scenario (for sweeps and reports)."""
-    return get_key(to_dict(scenario), parse_key(key))

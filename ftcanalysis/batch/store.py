@@ -112,9 +112,5 @@ class ResultStore:
             w.writerow([case, *axis_vals, ctrl, seed, *("" if v is None else v for v in rest)])
         return buf.getvalue()
 
-    def integrity(self):
-        """``PRAGMA integrity_check`` result (``"ok"`` when the file is sound)."""
-        return self.db.execute("PRAGMA integrity_check").fetchone()[0]
-
     def close(self):
         self.db.close()

@@ -13,7 +13,7 @@ from .._jit import cached_njit, njit
 from ..params import PAPER_VEHICLE, VehicleParams
 from .state import N_CHANNELS, N_INPUTS, N_STATES
 
-__all__ = ["rhs", "plant_rhs", "drift", "hover_thrust"]
+__all__ = ["rhs", "plant_rhs", "drift"]
 
 # Positions in VehicleParams.pack() (declaration order of the dataclass).
 _M, _G, _IX, _IY, _IZ, _K1, _K2, _K3, _K4, _K5, _K6 = range(11)
@@ -115,7 +115,3 @@ def rhs(x, u, d=None, vehicle=PAPER_VEHICLE):
     _rhs_batch(np.ascontiguousarray(x), u, d, veh, out)
     return out
 
-
-def hover_thrust(vehicle=PAPER_VEHICLE):
-    """Thrust (N) that holds the vehicle level at rest: ``m g``."""
-    return vehicle.mass * vehicle.g
