@@ -309,27 +309,20 @@ def _cmd_report(args):
     import os
     import time
 
+    from ._config import ConfigError
+    from ._output import REPORT_FILES, check_out_dir
     from .report import DEFAULT_SCENARIOS, render_report, run_study, summary_rows
     from .scenarios import load_scenario
 
-    names = args.scenarios or list(DEFAULT_SCENARIOS)
     scenarios, problems = [], []
-    for name in names:
-        try:
+    for name in args.scenarios or DEFAULT_SCENARIOS:
+        try:                      # collect every scenario's problems before stopping
             scenarios.append(load_scenario(name, args.overrides))
-        except Exception as exc:  # collect every scenario's problems before stopping
-            from ._config import ConfigError
-
-            if not isinstance(exc, ConfigError):
-                raise
+        except ConfigError as exc:
             problems += exc.problems
     if problems:
-        from ._config import ConfigError
-
         raise ConfigError(problems)
     out = args.out or os.path.join("reports", "paper")
-    from ._output import REPORT_FILES, check_out_dir
-
     check_out_dir(out, REPORT_FILES, args.force)
 
     def say(message):
@@ -340,8 +333,6 @@ def _cmd_report(args):
     try:
         written = render_report(study, out, progress=say)
     except OSError as exc:
-        from ._config import ConfigError
-
         raise ConfigError([f"{out}: cannot write the report ({exc.strerror})"]) from None
     rows = [[r[0], r[1], r[2], _fmt(r[3]), _fmt(r[4]), r[8]] for r in summary_rows(study)]
     print(_table(["scenario", "controller", "status", "t_end[s]", "rmse_3d[m]", "note"], rows))
