@@ -30,19 +30,33 @@ def cache_dir(kind):
     """A writable folder ``<root>/<kind>-<source hash>``, or None.
 
     The root is ``$FTC_CACHE_DIR``, else ``~/.cache/ftcanalysis``, else the system temporary
-    folder.
+    folder. Creating a new folder deletes those of other source hashes unused for 30 days.
     """
     root = os.environ.get("FTC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
                                                            "ftcanalysis")
     for base in (root, os.path.join(tempfile.gettempdir(), "ftcanalysis-cache")):
         path = os.path.join(base, f"{kind}-{source_hash()}")
         try:
-            os.makedirs(path, exist_ok=True)
+            if not os.path.isdir(path):
+                os.makedirs(path, exist_ok=True)
+                _prune(base, kind, keep=path)
         except OSError:
             continue
         if os.access(path, os.W_OK):
             return path
     return None
+
+
+def _prune(base, kind, keep, days=30):
+    """Delete the folders of other source hashes of ``kind`` unused for ``days`` days."""
+    import shutil
+    import time
+
+    cutoff = time.time() - days * 86400
+    for entry in os.scandir(base):
+        if (entry.is_dir() and entry.name.startswith(kind + "-") and entry.path != keep
+                and len(entry.name) == len(kind) + 17 and entry.stat().st_mtime < cutoff):
+            shutil.rmtree(entry.path, ignore_errors=True)
 
 
 def _entry(kind, key):

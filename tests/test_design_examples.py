@@ -1,4 +1,4 @@
-"""The example files of ../shared/DESIGN.md ("Interfaces that users and tests rely on"), verbatim."""
+"""The example files of ../shared/DESIGN.md (its interfaces section), verbatim."""
 
 from ftcanalysis.batch import load_sweep
 from ftcanalysis.cli import main

@@ -1,6 +1,7 @@
 """Extreme but valid scenarios, interrupts, output folders, determinism of the store."""
 
 import json
+import os
 import signal
 import sqlite3
 import subprocess
@@ -177,3 +178,17 @@ def test_nothing_is_evaluated_from_input(tmp_path, capsys):
                  f"duration={payload}"]) == 2
     assert not marker.exists()
     capsys.readouterr()
+
+
+def test_cache_folders_of_old_sources_are_pruned(tmp_path, monkeypatch):
+    from ftcanalysis import _cache
+
+    monkeypatch.setenv("FTC_CACHE_DIR", str(tmp_path))
+    stale, recent = tmp_path / "check-0123456789abcdef", tmp_path / "check-aaaaaaaaaaaaaaaa"
+    stale.mkdir()
+    recent.mkdir()
+    month_ago = time.time() - 40 * 86400
+    os.utime(stale, (month_ago, month_ago))
+    current = _cache.cache_dir("check")
+    assert Path(current).name == f"check-{_cache.source_hash()}"
+    assert not stale.exists() and recent.exists()

@@ -209,6 +209,18 @@ def test_existing_store_needs_resume_or_force_and_the_same_sweep(tmp_path, capsy
     assert capsys.readouterr().out.count("\n") == 1 + 3 * 2 * 2 * 3
 
 
+def test_random_samples_of_the_axes_are_seeded(tmp_path):
+    text = SMALL.format(duration=1.0, n=5) + ""
+    text = text.replace('seeds = 2', 'seeds = 2\nsamples = 7\nsample_seed = 3')
+    a = load_sweep(write(tmp_path, text, "a.toml"))
+    b = load_sweep(write(tmp_path, text, "b.toml"))
+    assert len(a.cases) == 7 and a.cases == b.cases
+    rho = set(dict(a.axes)["faults.rho[1]"])
+    assert all(case[0] in rho and case[1] in (0.0, 0.1) for case in a.cases)
+    c = load_sweep(write(tmp_path, text.replace("sample_seed = 3", "sample_seed = 4"), "c.toml"))
+    assert c.cases != a.cases
+
+
 def test_shipped_sweeps_are_valid():
     for name in ("roll-effectiveness", "bias-grid", "monte-carlo"):
         spec = load_sweep(ROOT / "sweeps" / f"{name}.toml")
