@@ -225,3 +225,31 @@ def test_shipped_sweeps_are_valid():
     for name in ("roll-effectiveness", "bias-grid", "monte-carlo"):
         spec = load_sweep(ROOT / "sweeps" / f"{name}.toml")
         assert spec.runs()
+
+
+def test_summary_statistics_against_numpy_and_scipy(tmp_path):
+    """Failure rate, mean / median / CVaR95 and the CIs over seeds, recomputed from the CSV."""
+    import numpy as np
+    from scipy import stats
+
+    spec = load_sweep(write(tmp_path, SMALL.format(duration=3.0, n=5)))
+    out = run_sweep(spec, str(tmp_path / "out"), executor="local", html=False)
+    with open(out.csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for ctrl, doc in out.summary["controllers"].items():
+        mine = [r for r in rows if r["controller"] == ctrl]
+        rmse = np.array([np.sqrt(sum(float(r[f"rmse_{c}"]) ** 2 for c in "xyz")) for r in mine])
+        ok = np.array([r["status"] == "ok" for r in mine])
+        failed = ~ok | (rmse > spec.failure_threshold)
+        assert doc["failure_rate"] == pytest.approx(failed.mean())
+        vals = np.sort(rmse[ok])
+        assert doc["rmse_mean"] == pytest.approx(vals.mean(), rel=1e-12)
+        assert doc["rmse_median"] == pytest.approx(np.median(vals), rel=1e-12)
+        tail = vals[int(np.floor(0.95 * len(vals))):]
+        assert doc["rmse_cvar95"] == pytest.approx(tail.mean(), rel=1e-12)
+        seeds = sorted({int(r["seed"]) for r in mine})
+        per_seed = [np.mean([rm for rm, r, k in zip(rmse, mine, ok) if k and int(r["seed"]) == s])
+                    for s in seeds]
+        lo, hi = stats.t.interval(0.95, len(seeds) - 1, loc=np.mean(per_seed),
+                                  scale=stats.sem(per_seed))
+        assert doc["rmse_mean_ci95"] == pytest.approx([lo, hi], rel=1e-9)

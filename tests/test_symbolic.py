@@ -213,3 +213,17 @@ def test_ftc_check_exit_codes_and_json():
 def test_cached_check_equals_a_fresh_one():
     s = load_scenario("paper-fault-accel")
     assert check(s) == check(s, use_cache=False) == check(s)
+
+
+def test_eps_required_from_the_observer_analysis_by_hand():
+    """paper-fault, x: d1 = 0.1 sin(0.5 t) through a thrust of effectiveness 0.8 needs
+    D = 0.1 / 0.8 sin(0.5 t) (the 0.5 N bias cancels in the ratio of actual to commanded thrust
+    at hover); the observer leaves |1 - G(0.5 j)|, G = 20 / (s^2 + 20 s + 20), of it."""
+    doc = check(load_scenario("paper-fault"), use_cache=False)
+    s = 0.5j
+    residual = abs(1 - 20 / (s * s + 20 * s + 20))
+    assert doc["position_smc"]["eps_required"]["x"] == pytest.approx(0.1 / 0.8 * residual,
+                                                                    rel=1e-12)
+    # z: hover thrust U1 = m (g - f1 / m) / rho1, so D_z = g - (g - f1 / m) / rho1
+    assert doc["required"]["constant"]["z"] == pytest.approx(9.8 - (9.8 - 0.5 / 1.2) / 0.8,
+                                                             rel=1e-12)
