@@ -47,7 +47,7 @@ METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
 
 
 @njit
-def accumulate(acc, t, dt, err, pos_err, U, U_prev, steady, first):
+def accumulate(acc, t, dt, err, U, U_prev, steady, first):
     """Add one sample to a run's accumulators.
 
     Parameters
@@ -58,8 +58,6 @@ def accumulate(acc, t, dt, err, pos_err, U, U_prev, steady, first):
         Sample time and period (s).
     err : ndarray, shape (6,)
         Errors of x, y, z (reference - state) and roll, pitch, yaw (command - state).
-    pos_err : ndarray, shape (3,)
-        Position errors (the first three of ``err``).
     U, U_prev : ndarray, shape (4,)
         Commanded inputs at this and the previous sample.
     steady : bool
@@ -69,7 +67,7 @@ def accumulate(acc, t, dt, err, pos_err, U, U_prev, steady, first):
     """
     if first:
         for i in range(3):
-            acc[_STEP + i] = pos_err[i]
+            acc[_STEP + i] = err[i]
             acc[_OVER + i] = -np.inf
             acc[_LAST_OUT + i] = -1.0
     for w in range(2):

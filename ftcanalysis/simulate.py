@@ -132,7 +132,7 @@ def _run_one(x, veh, fp, tp, g, table, lim, dt, n_steps, transient, every, acc, 
             for i in range(3):
                 err[i] = ref[i] - x[i]
                 err[3 + i] = out[OUT_CMD + i] - x[3 + i]
-            accumulate(acc, t, dt, err, err[:3], U, u_prev, t >= transient, k == 0)
+            accumulate(acc, t, dt, err, U, u_prev, t >= transient, k == 0)
             for i in range(4):
                 u_prev[i] = U[i]
         elif not tracing:
