@@ -336,8 +336,9 @@ def _cmd_report(args):
         raise ConfigError([f"{out}: cannot write the report ({exc.strerror})"]) from None
     rows = [[r[0], r[1], r[2], _fmt(r[3]), _fmt(r[4]), r[8]] for r in summary_rows(study)]
     print(_table(["scenario", "controller", "status", "t_end[s]", "rmse_3d[m]", "note"], rows))
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in written["timings"].items())
     print(f"\nwrote {written['index']} and {written['metrics']} "
-          f"({time.perf_counter() - t0:.1f} s)")
+          f"({time.perf_counter() - t0:.1f} s: {stages})")
     return 0
 
 

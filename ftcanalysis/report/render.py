@@ -272,11 +272,9 @@ def render_report(study, out_dir, progress=None):
         "timings": timings,
     }
     timings["plotting"] = t1 - t0
-    template = env.get_template("report.html.j2")
-    timings["rendering"] = None
-    template.render(**context)          # timed pass; the page shows this pass's duration
-    timings["rendering"] = time.perf_counter() - t1
-    html = template.render(**context)
+    timings["rendering"] = None          # not known while the page is being rendered
+    html = env.get_template("report.html.j2").render(**context)
+    timings = {**timings, "rendering": time.perf_counter() - t1}
     os.makedirs(out_dir, exist_ok=True)
     for stale in Path(out_dir).glob(".tmp-*"):     # left by a run that was killed mid-write
         stale.unlink(missing_ok=True)
