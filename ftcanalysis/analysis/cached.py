@@ -39,11 +39,17 @@ def check(scenario, trace=None, use_cache=True):
     return _cached("check", scenario, compute, use_cache)
 
 
-def linear_numbers(scenario, use_cache=True):
-    """The JSON document of ``ftc linear`` (``LinearAnalysis.numbers``) for ``scenario``."""
+def linear_numbers(scenario, use_cache=True, analysis=None):
+    """The JSON document of ``ftc linear`` (``LinearAnalysis.numbers``) for ``scenario``.
+
+    ``analysis``, a :class:`~ftcanalysis.analysis.linear.LinearAnalysis` of the same scenario
+    that the caller already has, is used instead of a new one when the cache has no entry.
+    """
     import warnings
 
     def compute():
+        if analysis is not None:
+            return analysis.numbers
         from .linear import linear_analysis
 
         with warnings.catch_warnings():

@@ -54,15 +54,20 @@ class Study:
         return [r.run_json(k) for k in range(len(r))]
 
 
-def _bode(scenario):
+def _analysis(scenario):
     import warnings
 
+    from ..analysis.linear import linear_analysis
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # python-control's margin search on marginal loops
+        return linear_analysis(scenario)
+
+
+def _bode(lin):
     from ..analysis import linear as la
 
     omega = np.logspace(-2, 3, 400)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        lin = la.linear_analysis(scenario)
     loops = {ch: {name: (omega, *la.bode(lin.loops[ch][name], omega)) for name in CONTROLLERS}
              for ch in BODE_CHANNELS}
     observers = {name: (omega, *la.bode(G, omega)) for name, G in lin.observers.items()
@@ -100,15 +105,14 @@ def run_study(scenarios, progress=None, use_cache=True):
         study.checks.append(check(s, use_cache=use_cache))
         t2 = clock()
         say(f"[{i + 1}/{n}] {s.name}: linear analysis")
-        study.linear.append(linear_numbers(s, use_cache=use_cache))
+        if i == 0:      # the first scenario's python-control objects also give the Bode plots
+            first = _analysis(s)
+            study.bode = _bode(first)
+        study.linear.append(linear_numbers(s, use_cache=use_cache,
+                                           analysis=first if i == 0 else None))
         t3 = clock()
         t["simulation"] += t1 - t0
         t["symbolic"] += t2 - t1
         t["linear"] += t3 - t2
-    if study.scenarios:
-        say("Bode plots")
-        t0 = clock()
-        study.bode = _bode(study.scenarios[0])
-        t["linear"] += clock() - t0
     study.timings = t
     return study
