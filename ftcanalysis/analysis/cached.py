@@ -45,16 +45,12 @@ def linear_numbers(scenario, use_cache=True, analysis=None):
     ``analysis``, a :class:`~ftcanalysis.analysis.linear.LinearAnalysis` of the same scenario
     that the caller already has, is used instead of a new one when the cache has no entry.
     """
-    import warnings
-
     def compute():
         if analysis is not None:
             return analysis.numbers
         from .linear import linear_analysis
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")   # python-control's margin search on marginal loops
-            return linear_analysis(scenario).numbers
+        return linear_analysis(scenario).numbers
 
     return _cached("linear", scenario, compute, use_cache)
 

@@ -253,8 +253,13 @@ def cascade_rho_min(ch, name, scenario):
 
 def loop_margins(L, plant, ctrl):
     """Margins of a loop (dict of floats; ``inf`` / ``nan`` where one does not exist)."""
+    import warnings
+
     ct = _ct()
-    gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=True)
+    with warnings.catch_warnings():
+        # python-control compares NaN phases while it looks for crossings of marginal loops
+        warnings.simplefilter("ignore", RuntimeWarning)
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=True)
     gm, pm, wpc, wgc = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (gm, pm, wpc, wgc))
     upper = [g for g in gm if g > 1]
     lower = [g for g in gm if 0 < g < 1]

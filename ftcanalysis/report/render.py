@@ -156,9 +156,9 @@ def _notes(study):
     if i is not None:
         res = study.results[i]
         k = res.controllers.index("ndo-smc")
-        if res.status[k] == "ok":
-            tr = res.trace(k)
-            late = tr["t"] >= study.scenarios[i].transient
+        tr = res.trace(k)
+        late = tr["t"] >= study.scenarios[i].transient
+        if res.status[k] == "ok" and late.any():
             rms = {c: np.sqrt(np.mean((tr[f"D_{c}"] - tr[f"Dhat_{c}"])[late] ** 2))
                    for c in ("x", "y", "z", "roll", "pitch", "yaw")}
             err = ", ".join(f"{c} {v:.3g}" for c, v in rms.items())

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis.cached import check, linear_numbers
+from ..analysis.linear import linear_analysis
 from ..controllers import CONTROLLERS
 from ..simulate import compare
 
@@ -54,16 +55,6 @@ class Study:
         return [r.run_json(k) for k in range(len(r))]
 
 
-def _analysis(scenario):
-    import warnings
-
-    from ..analysis.linear import linear_analysis
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # python-control's margin search on marginal loops
-        return linear_analysis(scenario)
-
-
 def _bode(lin):
     from ..analysis import linear as la
 
@@ -106,7 +97,7 @@ def run_study(scenarios, progress=None, use_cache=True):
         t2 = clock()
         say(f"[{i + 1}/{n}] {s.name}: linear analysis")
         if i == 0:      # the first scenario's python-control objects also give the Bode plots
-            first = _analysis(s)
+            first = linear_analysis(s)
             study.bode = _bode(first)
         study.linear.append(linear_numbers(s, use_cache=use_cache,
                                            analysis=first if i == 0 else None))
