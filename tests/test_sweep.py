@@ -72,8 +72,11 @@ def test_results_csv_has_the_documented_columns(tmp_path, reference):
     assert "Fault-tolerance envelope" in html and "<svg" in html
 
 
-def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path, reference):
-    path = write(tmp_path, SMALL.format(duration=3.0, n=5))
+def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path):
+    path = write(tmp_path, SMALL.format(duration=20.0, n=5))     # long enough to be caught
+    ref_out = tmp_path / "ref"
+    run_sweep(load_sweep(path), str(ref_out), executor="local", chunk_size=4, html=False)
+    reference = table(ref_out)
     out = tmp_path / "out"
     cmd = [sys.executable, str(ROOT / "cli.py"), "sweep", str(path), "--out", str(out),
            "--executor", "local", "--chunk-size", "3"]
@@ -129,7 +132,7 @@ def _rows(out):
 
 @pytest.mark.slow
 def test_a_killed_worker_loses_no_runs(tmp_path):
-    text = SMALL.format(duration=40.0, n=10)
+    text = SMALL.format(duration=40.0, n=20)
     path = write(tmp_path, text)
     ref_out = tmp_path / "ref"
     run_sweep(load_sweep(path), str(ref_out), executor="local", chunk_size=4, html=False)
