@@ -174,3 +174,20 @@ def test_help_does_not_import_python_control():
             "assert 'numba' not in sys.modules")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 0, p.stderr
+
+
+def test_rho_min_with_bias_and_loop_bandwidth_by_hand():
+    """z on paper-fault. PID: the integrator must supply |g - (g - f1/m)/rho| <= i_limit, so
+    rho >= (g - f1/m) / (g + i_limit). SMC: L = (c eta + (c + eta - a) s) / (s (s + a)), so
+    T = (c eta + (c + eta - a) s) / (s^2 + (c + eta) s + c eta); its -3 dB frequency by brentq."""
+    s = load_scenario("paper-fault")
+    doc = linear_numbers(s, use_cache=False)["loops"]["z"]
+    v, lim = s.vehicle, s.controllers.pid.position.i_limit
+    want = (v.g - 0.5 / v.mass) / (v.g + lim)
+    assert doc["pid"]["rho_min_with_bias"] == pytest.approx(want, rel=1e-9)
+    g = s.controllers.smc.position
+    a = v.K3 / v.mass
+    T = lambda w: abs((g.c * g.eta + (g.c + g.eta - a) * 1j * w)  # noqa: E731
+                      / ((1j * w) ** 2 + (g.c + g.eta) * 1j * w + g.c * g.eta))
+    w3 = brentq(lambda w: T(w) - 10 ** (-3 / 20), 0.01, 100)
+    assert doc["smc"]["bandwidth_rad_s"] == pytest.approx(w3, rel=1e-6)
