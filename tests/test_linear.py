@@ -191,3 +191,17 @@ def test_rho_min_with_bias_and_loop_bandwidth_by_hand():
                       / ((1j * w) ** 2 + (g.c + g.eta) * 1j * w + g.c * g.eta))
     w3 = brentq(lambda w: T(w) - 10 ** (-3 / 20), 0.01, 100)
     assert doc["smc"]["bandwidth_rad_s"] == pytest.approx(w3, rel=1e-6)
+
+
+def test_peak_sensitivity_of_the_x_cascade_by_hand():
+    """x under PID: L = (kd s^2 + kp s + ki) / s * F(s) / (s (s + a)) with the command filter
+    F = w^2 / (s^2 + 2 z w s + w^2); Ms = max |1 / (1 + L(jw))| on a dense grid."""
+    s = load_scenario("paper-fault")
+    m = linear_numbers(s, use_cache=False)["loops"]["x"]["pid"]
+    g, f = s.controllers.pid.position, s.command_filter
+    a = s.vehicle.K1 / s.vehicle.mass
+    w = np.logspace(-3, 3, 200001)
+    jw = 1j * w
+    L = ((g.kd * jw ** 2 + g.kp * jw + g.ki) / jw * f.omega ** 2
+         / (jw ** 2 + 2 * f.zeta * f.omega * jw + f.omega ** 2) / (jw * (jw + a)))
+    assert m["peak_sensitivity"] == pytest.approx(np.max(np.abs(1 / (1 + L))), rel=1e-4)
