@@ -22,10 +22,11 @@ import time
 from dataclasses import dataclass
 
 from .._config import build
-from .._output import dumps, write_atomic
+from .._output import SWEEP_FILES, dumps, write_atomic
 from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
 from ..simulate import simulate
+from .spec import case_table
 from .store import ResultStore, StoreError
 from .summary import summarize
 
@@ -66,11 +67,7 @@ def run_chunk(base, axis_keys, items, threads=1):
     threads : int
         numba threads for this call (1 in pool workers, so that workers do not oversubscribe).
     """
-    import copy
-
     import numba
-
-    from .._config import parse_key, set_key
 
     previous = numba.get_num_threads()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
@@ -78,11 +75,7 @@ def run_chunk(base, axis_keys, items, threads=1):
         scenarios, cache = [], {}
         for case, seed, _, values in items:
             if (case, seed) not in cache:
-                data = copy.deepcopy(base)
-                for key, value in zip(axis_keys, values):
-                    set_key(data, parse_key(key), value)
-                data["seed"] = seed
-                cache[case, seed] = build(Scenario, data)
+                cache[case, seed] = build(Scenario, case_table(base, axis_keys, values, seed))
             scenarios.append(cache[case, seed])
         result = simulate(scenarios, [it[2] for it in items], traces=False)
     finally:
@@ -184,8 +177,7 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler):
 
 
 def _clear(out_dir):
-    for name in ("results.sqlite", "results.sqlite-wal", "results.sqlite-shm", "results.csv",
-                 "index.html", "summary.json"):
+    for name in SWEEP_FILES:
         path = os.path.join(out_dir, name)
         if os.path.exists(path):
             os.unlink(path)
@@ -254,7 +246,7 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         rows = store.rows()
         summary = summarize(spec, rows, store.columns)
         csv_path = os.path.join(out_dir, "results.csv")
-        write_atomic(csv_path, store.csv_text())
+        write_atomic(csv_path, store.csv_text(rows))
         write_atomic(os.path.join(out_dir, "summary.json"), dumps(summary))
     finally:
         store.close()

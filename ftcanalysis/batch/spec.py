@@ -22,7 +22,7 @@ from .._config import ConfigError, build, check, format_value, line_safe, parse_
 from ..controllers import CONTROLLERS
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 
-__all__ = ["SweepSpec", "load_sweep", "AXIS_FORMS", "MAX_RUNS"]
+__all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS"]
 
 AXIS_FORMS = ("linspace", "logspace", "values")
 MAX_RUNS = 5_000_000
@@ -79,17 +79,22 @@ class SweepSpec:
 
     def scenario_dict(self, case, seed):
         """Scenario table of one case and seed."""
-        data = copy.deepcopy(self.base)
-        for key, value in zip(self.axis_keys, self.cases[case]):
-            set_key(data, parse_key(key), value)
-        data["seed"] = seed
-        return data
+        return case_table(self.base, self.axis_keys, self.cases[case], seed)
 
     def digest(self):
         """Hash of everything that defines the runs' results (the store is keyed by it)."""
         doc = {"base": self.base, "axes": self.axes, "controllers": self.controllers,
                "seeds": self.seeds, "seed": self.seed, "cases": self.cases}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def case_table(base, axis_keys, values, seed):
+    """Scenario table of a sweep's base with one case's axis values and a seed."""
+    data = copy.deepcopy(base)
+    for key, value in zip(axis_keys, values):
+        set_key(data, parse_key(key), value)
+    data["seed"] = seed
+    return data
 
 
 def _problem(source, key, message):

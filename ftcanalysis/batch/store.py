@@ -98,14 +98,15 @@ class ResultStore:
         rows.sort(key=lambda r: (r[0], r[1], order.get(r[2], len(order))))
         return rows
 
-    def csv_text(self):
-        """The rows as CSV: axis values, controller, seed, status, t_end, flat metrics."""
+    def csv_text(self, rows):
+        """``rows`` (from :meth:`rows`) as CSV: axis values, controller, seed, status, t_end,
+        flat metrics."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         axes = list(self.spec.axis_keys)
         w.writerow(["case", *axes, "controller", "seed", "status", "t_end", *METRIC_NAMES])
         n_axes = len(axes)
-        for r in self.rows():
+        for r in rows:
             case, seed, ctrl = r[0], r[1], r[2]
             axis_vals = r[3:3 + n_axes]
             rest = r[3 + n_axes:]
