@@ -84,6 +84,7 @@ def paper_equations():
     )
 
 
+@functools.lru_cache(maxsize=None)
 def difference():
     """Derived minus printed, simplified: six zeros when the derivation reproduces the paper."""
     return tuple(sp.simplify(a - b) for a, b in zip(derive(), paper_equations()))
