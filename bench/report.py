@@ -12,7 +12,7 @@ import time
 
 from ftcanalysis.report import DEFAULT_SCENARIOS, render_report, run_study
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import simulate
+from ftcanalysis.simulator import simulate
 
 
 def main():

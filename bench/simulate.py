@@ -17,9 +17,8 @@ import time
 
 import numpy as np
 
-from ftcanalysis.controllers.cascade import N_CSTATE
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import closed_loop_step, simulate
+from ftcanalysis.simulator import closed_loop_step, simulate
 
 SCENARIO = "paper-fault-accel"
 CONTROLLER = "ndo-smc"
@@ -41,9 +40,8 @@ def batch_rate(n, duration, repeats):
 
 def continuous_closed_loop(scenario):
     """``(rhs, X0)`` of the closed loop in continuous time, for the reference integrators."""
-    control, plant = closed_loop_step(scenario, CONTROLLER)
+    control, plant, cs0 = closed_loop_step(scenario, CONTROLLER)
     dt = scenario.dt
-    cs0 = np.zeros(N_CSTATE)
     control(0.0, np.zeros(12), cs0)   # initialises the filter and observer states
 
     def rhs(t, X):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ftcanalysis.batch import load_sweep, run_sweep
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import simulate
+from ftcanalysis.simulator import simulate
 
 SWEEP = """name = "bench"
 base = "paper-fault-accel"

@@ -1,7 +1,9 @@
 """Validation of configuration tables against the parameter dataclasses.
 
 The dataclasses are the schema: field types (float, int, bool, str, tuples of them, nested
-dataclasses, tuples of dataclasses), and the metadata written by :func:`ftcanalysis.params.param`
+dataclasses, tuples of dataclasses, and tables whose keys are only known at run time, such as the
+registered controllers: a type with ``config_check(data, where)``, ``config_build(data)`` and an
+instance method ``config_dict()``), and the metadata written by :func:`ftcanalysis.params.param`
 (bounds, choices, length, required, TOML key). Problems are collected, not raised one at a time,
 as ``(key, message)`` pairs; callers prefix the file name.
 """
@@ -101,6 +103,8 @@ def check(cls, data, where="", require=False):
 
 
 def _check_value(tp, meta, value, path):
+    if hasattr(tp, "config_check"):
+        return tp.config_check(value, path)
     if dataclasses.is_dataclass(tp):
         return check(tp, value, path)
     if typing.get_origin(tp) is tuple:
@@ -173,6 +177,8 @@ def build(cls, data):
 
 
 def _build_value(tp, value):
+    if hasattr(tp, "config_build"):
+        return tp.config_build(value)
     if dataclasses.is_dataclass(tp):
         return build(tp, value)
     if typing.get_origin(tp) is tuple:
@@ -185,6 +191,8 @@ def _build_value(tp, value):
 
 def to_dict(obj):
     """Nested TOML-shaped dict of a dataclass instance (tuples become lists)."""
+    if hasattr(obj, "config_dict"):
+        return obj.config_dict()
     if dataclasses.is_dataclass(obj):
         return {_key(f): to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple):

@@ -17,8 +17,14 @@ from ._cache import cache_dir
 
 __all__ = ["njit", "cached_njit"]
 
-#: Plain compiled helper (not cached on its own; compiled into the kernels that call it).
-njit = numba.njit(cache=False, nogil=True, error_model="numpy")
+def njit(func=None, **options):
+    """Compiled helper (not cached on its own; compiled into the kernels that call it).
+
+    Use as ``@njit`` or ``@njit(inline="always")`` (numba's options, with the toolkit's
+    ``nogil`` and NumPy error model).
+    """
+    decorate = numba.njit(cache=False, nogil=True, error_model="numpy", **options)
+    return decorate if func is None else decorate(func)
 
 
 def _cache_dir():

@@ -195,7 +195,7 @@ def _cmd_simulate(args):
     from ._output import write_json
     from .controllers import CONTROLLERS
     from .scenarios import ConfigError, load_scenario
-    from .simulate import simulate
+    from .simulator import simulate
 
     if args.controller not in CONTROLLERS:
         _controllers(args.controller)
@@ -228,7 +228,7 @@ def _cmd_simulate(args):
 
 def _cmd_compare(args):
     from .scenarios import load_scenario
-    from .simulate import compare
+    from .simulator import compare
 
     controllers = _controllers(args.controllers)
     scenario = load_scenario(args.scenario, args.overrides)
@@ -248,7 +248,7 @@ def _cmd_check(args):
     scenario = load_scenario(args.scenario, args.overrides)
     trace = None
     if args.from_trace:
-        from .simulate import simulate
+        from .simulator import simulate
 
         trace = simulate(scenario, "ndo-smc", traces=True, trace_every=1).trace(0)
     doc = check(scenario, trace)

@@ -11,11 +11,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
+from .layout import Layout
+from .model.state import INPUT_NAMES
 from .params import VehicleParams, param
 
-__all__ = ["FaultSpec", "apply_fault"]
+__all__ = ["FaultSpec", "apply_fault", "FAULT"]
 
-_INPUTS = 4
+_INPUTS = len(INPUT_NAMES)
+#: The packed fault: effectiveness rho_1..rho_4, applied bias alpha_i f_i in input units (N, N*m)
+#: and the onset time (s).
+FAULT = Layout([f"rho_{i + 1}" for i in range(_INPUTS)]
+               + [f"bias_{i + 1}" for i in range(_INPUTS)] + ["onset"])
+_RHO, _BIAS, _ONSET = FAULT["rho_1"], FAULT["bias_1"], FAULT["onset"]
 
 
 @dataclass(frozen=True)
@@ -39,18 +46,20 @@ class FaultSpec:
         return bias
 
     def pack(self, vehicle: VehicleParams):
-        """``[rho(4), alpha*f in input units(4), onset]`` for the kernels."""
-        active = np.asarray(self.active, dtype=np.float64)
-        return np.concatenate([np.asarray(self.rho, dtype=np.float64),
-                               active * self.bias_input(vehicle), [self.onset]])
+        """The :data:`FAULT` vector of the kernels."""
+        bias = np.asarray(self.active, dtype=np.float64) * self.bias_input(vehicle)
+        values = {"onset": self.onset}
+        for i in range(_INPUTS):
+            values[f"rho_{i + 1}"], values[f"bias_{i + 1}"] = self.rho[i], bias[i]
+        return np.array([values[n] for n in FAULT], dtype=np.float64)
 
 
 @njit
 def apply_fault(t, U, fp, u):
     """Applied inputs ``u`` (shape (4,)) from commanded ``U`` at time ``t`` (s)."""
-    if t >= fp[8]:
+    if t >= fp[_ONSET]:
         for i in range(_INPUTS):
-            u[i] = fp[i] * U[i] + fp[4 + i]
+            u[i] = fp[_RHO + i] * U[i] + fp[_BIAS + i]
     else:
         for i in range(_INPUTS):
             u[i] = U[i]

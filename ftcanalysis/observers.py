@@ -19,7 +19,8 @@ import numpy as np
 from ._jit import njit
 from .params import PAPER_ATTITUDE_OBSERVER, ObserverGains, param
 
-__all__ = ["ObserverSpec", "SIGNS", "ndo_update", "sign_coefficient"]
+__all__ = ["ObserverSpec", "SIGNS", "ndo_update", "sign_coefficient", "reach_time",
+           "reachable_range"]
 
 SIGNS = ("stable", "printed")
 
@@ -45,3 +46,46 @@ def ndo_update(x2, xhat2, dhat, f, bu, R, a1, a2, w1, w2, sigma, dt):
     innovation = x2 - xhat2
     dhat_rate = R * R * (a1 * np.tanh(w1 / R * innovation) + sigma * a2 * np.tanh(w2 / R * dhat))
     return xhat2 + dt * (f + bu + dhat), dhat + dt * dhat_rate
+
+
+def reach_time(D, gains):
+    """Least time (s) for the estimate to reach ``|D|`` from 0 (``inf`` if it never does).
+
+    ``T = I(Y) / (R w2)`` with ``Y = w2 |D| / R`` and ``I(Y) = int_0^Y dy / (a1 - a2 tanh y)``:
+    ``(exp(2Y) - 1) / (4 a) + Y / (2 a)`` for ``a1 = a2 = a``, otherwise
+    ``Y / (a1 + a2) + a2 / (a1^2 - a2^2) ln(((a1 - a2) e^{2Y} + a1 + a2) / (2 a1))`` (partial
+    fractions in ``u = e^{2Y}``), finite for ``a1 < a2`` only below ``Y = artanh(a1 / a2)``.
+    """
+    R, a, b, w2 = gains.R, gains.a1, gains.a2, gains.w2
+    D = abs(D)
+    if not np.isfinite(D):
+        return np.inf
+    Y = w2 * D / R
+    if np.isclose(a, b, rtol=1e-12, atol=0):
+        if Y > 350:
+            return np.inf
+        integral = np.expm1(2 * Y) / (4 * a) + Y / (2 * a)
+    elif a > b:
+        log = 2 * Y + np.log(((a - b) + (a + b) * np.exp(-2 * Y)) / (2 * a))
+        integral = Y / (a + b) + b / (a * a - b * b) * log
+    else:
+        if Y >= np.arctanh(a / b):
+            return np.inf
+        log = np.log(((a - b) * np.exp(2 * Y) + (a + b)) / (2 * a))
+        integral = Y / (a + b) + b / (a * a - b * b) * log
+    return float(integral / (R * w2))
+
+
+def reachable_range(duration, gains):
+    """Largest ``|D|`` the estimate can reach from 0 within ``duration`` (s)."""
+    from scipy.optimize import brentq
+
+    if gains.a1 < gains.a2 and not np.isclose(gains.a1, gains.a2, rtol=1e-12, atol=0):
+        hi = gains.R / gains.w2 * np.arctanh(gains.a1 / gains.a2)   # asymptote of the bound
+        return float(brentq(lambda d: min(reach_time(d, gains), 1e300) - duration, 0.0, hi,
+                            xtol=1e-12))
+    hi = 1.0
+    while reach_time(hi, gains) < duration:
+        hi *= 2.0
+    return float(brentq(lambda d: min(reach_time(d, gains), 1e300) - duration, 0.0, hi,
+                        xtol=1e-12))

@@ -23,13 +23,13 @@ from ._config import (
     set_key,
     to_dict,
 )
-from .controllers import ControllerSpecs
+from .controllers import ControllerTable
 from .disturbances import Disturbance
 from .faults import FaultSpec
 from .params import CommandFilter, VehicleParams, param
 from .trajectory import TrajectorySpec
 
-__all__ = ["Scenario", "DivergenceLimits", "BUILTINS", "builtin_names", "load_scenario",
+__all__ = ["Scenario", "DivergenceLimits", "ControlSpec", "BUILTINS", "builtin_names", "load_scenario",
            "parse_overrides", "ConfigError", "MAX_STEPS"]
 
 #: Upper bound on the time steps of one run (duration / dt).
@@ -42,6 +42,14 @@ class DivergenceLimits:
 
     tilt: float = param(math.pi / 2, "rad", "largest |roll| or |pitch|", gt=0, le=math.pi)
     position_error: float = param(10.0, "m", "largest distance from the reference", gt=0)
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """When the controller runs: every ``1 / rate`` s, with the commands held in between."""
+
+    rate: float = param(0.0, "Hz", "control rate; 0 runs the controller at every integration "
+                                   "step (1 / dt)", ge=0)
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,8 @@ class Scenario:
     faults: FaultSpec = field(default_factory=FaultSpec)
     disturbances: tuple[Disturbance, ...] = ()
     disturbance_scale: float = param(1.0, "", "factor on every disturbance amplitude", ge=0)
-    controllers: ControllerSpecs = field(default_factory=ControllerSpecs)
+    controllers: ControllerTable = field(default_factory=ControllerTable)
+    control: ControlSpec = field(default_factory=ControlSpec)
     command_filter: CommandFilter = field(default_factory=CommandFilter)
     divergence: DivergenceLimits = field(default_factory=DivergenceLimits)
 
@@ -67,6 +76,13 @@ class Scenario:
     def n_steps(self):
         """Number of control steps, ``round(duration / dt)``."""
         return int(round(self.duration / self.dt))
+
+    @property
+    def control_every(self):
+        """Integration steps per control period (1 unless ``control.rate`` is set)."""
+        if self.control.rate == 0.0:
+            return 1
+        return max(1, int(round(1.0 / (self.control.rate * self.dt))))
 
     @property
     def scaled_disturbances(self):
@@ -261,5 +277,12 @@ def _cross_check(s):
     elif s.n_steps > MAX_STEPS:
         problems.append(("dt", f"duration / dt must be at most {MAX_STEPS} steps "
                                f"(got {s.n_steps})"))
+    if s.control.rate > 0.0:
+        steps = 1.0 / (s.control.rate * s.dt)
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
+            problems.append(("control.rate", f"must make the control period 1 / rate a whole "
+                                             f"number of steps dt = {s.dt:g} s, at most "
+                                             f"1 / dt = {1 / s.dt:g} Hz (got {s.control.rate:g}"
+                                             f" Hz: {steps:.6g} steps)"))
     return problems
 

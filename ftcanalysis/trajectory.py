@@ -11,13 +11,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
+from .layout import Layout
 from .params import param
 
-__all__ = ["TrajectorySpec", "reference", "N_REF"]
+__all__ = ["TrajectorySpec", "reference", "REFERENCE", "N_REF", "TRAJECTORY"]
 
 KINDS = ("helix", "hover")
-#: Reference vector: position (3), velocity (3), acceleration (3), yaw, yaw rate, yaw acceleration.
-N_REF = 12
+#: Reference vector: position (m), velocity (m/s), acceleration (m/s^2), yaw (rad) and its rate
+#: and acceleration.
+REFERENCE = Layout(("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az",
+                    "yaw", "yaw_rate", "yaw_acc"))
+N_REF = REFERENCE.size
+#: The packed trajectory: kind code, helix radius (m), omega (rad/s), climb rate (m/s) and time
+#: constant (s), hover set-point (m), yaw (rad).
+TRAJECTORY = Layout(("kind", "radius", "omega", "climb_rate", "climb_tau", "px", "py", "pz",
+                     "yaw"))
+_R, _T = REFERENCE.at, TRAJECTORY.at
 
 
 @dataclass(frozen=True)
@@ -33,24 +42,26 @@ class TrajectorySpec:
     yaw: float = param(0.0, "rad", "yaw reference")
 
     def pack(self):
-        """``[kind code, radius, omega, climb_rate, tau, px, py, pz, yaw]`` for the kernels."""
-        return np.array([KINDS.index(self.kind), self.radius, 2 * np.pi / self.period,
-                         self.climb_rate, self.climb_tau, *self.position, self.yaw],
-                        dtype=np.float64)
+        """The :data:`TRAJECTORY` vector of the kernels."""
+        values = {"kind": KINDS.index(self.kind), "radius": self.radius,
+                  "omega": 2 * np.pi / self.period, "climb_rate": self.climb_rate,
+                  "climb_tau": self.climb_tau, "px": self.position[0], "py": self.position[1],
+                  "pz": self.position[2], "yaw": self.yaw}
+        return np.array([values[n] for n in TRAJECTORY], dtype=np.float64)
 
 
 @njit
 def reference(t, tp, out):
-    """Reference at time ``t`` (s) into ``out`` (shape (12,)); ``tp`` from ``pack()``."""
+    """Reference at time ``t`` (s) into ``out`` (:data:`REFERENCE`); ``tp`` from ``pack()``."""
     for i in range(N_REF):
         out[i] = 0.0
-    if tp[0] == 0.0:
-        r, w, v, tau = tp[1], tp[2], tp[3], tp[4]
+    if tp[_T.kind] == 0.0:
+        r, w, v, tau = tp[_T.radius], tp[_T.omega], tp[_T.climb_rate], tp[_T.climb_tau]
         s, c = np.sin(w * t), np.cos(w * t)
         ex = np.exp(-t / tau)
-        out[0], out[1], out[2] = r * s, r * (1.0 - c), v * (t - tau * (1.0 - ex))
-        out[3], out[4], out[5] = r * w * c, r * w * s, v * (1.0 - ex)
-        out[6], out[7], out[8] = -r * w * w * s, r * w * w * c, v / tau * ex
+        out[_R.x], out[_R.y], out[_R.z] = r * s, r * (1.0 - c), v * (t - tau * (1.0 - ex))
+        out[_R.vx], out[_R.vy], out[_R.vz] = r * w * c, r * w * s, v * (1.0 - ex)
+        out[_R.ax], out[_R.ay], out[_R.az] = -r * w * w * s, r * w * w * c, v / tau * ex
     else:
-        out[0], out[1], out[2] = tp[5], tp[6], tp[7]
-    out[9] = tp[8]
+        out[_R.x], out[_R.y], out[_R.z] = tp[_T.px], tp[_T.py], tp[_T.pz]
+    out[_R.yaw] = tp[_T.yaw]

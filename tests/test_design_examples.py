@@ -54,7 +54,7 @@ def test_design_scenario_file(tmp_path, capsys):
     path = tmp_path / "heavy.toml"
     path.write_text(SCENARIO)
     s = load_scenario(str(path))
-    assert s.name == "heavy-roll-fault" and s.controllers.pid.position.kp == 3.0
+    assert s.name == "heavy-roll-fault" and s.controllers["pid"].position.kp == 3.0
     assert len(s.disturbances) == 1 and s.faults.rho == (0.8, 0.7, 0.75, 0.65)
     assert main(["simulate", "--scenario", str(path), "--controller", "ndo-smc", "--json",
                  "--set", "faults.rho=[1,1,1,1]"]) == 0

@@ -16,7 +16,7 @@ from ftcanalysis.analysis.cached import check, linear_numbers
 from ftcanalysis.cli import main
 from ftcanalysis.metrics import METRIC_NAMES
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import STATUS, compare
+from ftcanalysis.simulator import STATUS, compare
 
 ROOT = Path(__file__).resolve().parents[1]
 

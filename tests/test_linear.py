@@ -15,7 +15,7 @@ from ftcanalysis.analysis import linear as la
 from ftcanalysis.analysis.cached import linear_numbers
 from ftcanalysis.model import symbolic
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import simulate
+from ftcanalysis.simulator import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 HOVER = ["trajectory.kind='hover'", "trajectory.position=[0.0, 0.0, 0.0]"]
@@ -51,7 +51,7 @@ def test_linearize_matches_the_sympy_jacobian(nominal):
 
 
 def test_smc_position_linear_part_is_pd_with_poles_c_and_eta(nominal, analysis):
-    g = nominal.controllers.smc.position
+    g = nominal.controllers["smc"].position
     K = analysis.controllers["z"]["smc"]
     a = nominal.vehicle.K3 / nominal.vehicle.mass
     # U = a q' - Kd q' - Kp q with Kp = c eta, Kd = c + eta (the drift a is compensated)
@@ -75,7 +75,7 @@ def test_observer_poles_and_bandwidth(analysis):
 def test_pid_z_margins_against_a_hand_calculation(nominal, analysis):
     """L(s) = (kd s^2 + kp s + ki) / (s^2 (s + a)); closed loop with effectiveness rho:
     s^3 + (a + rho kd) s^2 + rho kp s + rho ki, stable (Routh) iff rho > (ki / kp - a) / kd."""
-    g = nominal.controllers.pid.position
+    g = nominal.controllers["pid"].position
     a = nominal.vehicle.K3 / nominal.vehicle.mass
     m = analysis.numbers["loops"]["z"]["pid"]
     rho = (g.ki / g.kp - a) / g.kd
@@ -182,10 +182,10 @@ def test_rho_min_with_bias_and_loop_bandwidth_by_hand():
     T = (c eta + (c + eta - a) s) / (s^2 + (c + eta) s + c eta); its -3 dB frequency by brentq."""
     s = load_scenario("paper-fault")
     doc = linear_numbers(s, use_cache=False)["loops"]["z"]
-    v, lim = s.vehicle, s.controllers.pid.position.i_limit
+    v, lim = s.vehicle, s.controllers["pid"].position.i_limit
     want = (v.g - 0.5 / v.mass) / (v.g + lim)
     assert doc["pid"]["rho_min_with_bias"] == pytest.approx(want, rel=1e-9)
-    g = s.controllers.smc.position
+    g = s.controllers["smc"].position
     a = v.K3 / v.mass
     T = lambda w: abs((g.c * g.eta + (g.c + g.eta - a) * 1j * w)  # noqa: E731
                       / ((1j * w) ** 2 + (g.c + g.eta) * 1j * w + g.c * g.eta))
@@ -198,7 +198,7 @@ def test_peak_sensitivity_of_the_x_cascade_by_hand():
     F = w^2 / (s^2 + 2 z w s + w^2); Ms = max |1 / (1 + L(jw))| on a dense grid."""
     s = load_scenario("paper-fault")
     m = linear_numbers(s, use_cache=False)["loops"]["x"]["pid"]
-    g, f = s.controllers.pid.position, s.command_filter
+    g, f = s.controllers["pid"].position, s.command_filter
     a = s.vehicle.K1 / s.vehicle.mass
     w = np.logspace(-3, 3, 200001)
     jw = 1j * w

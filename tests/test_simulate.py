@@ -5,11 +5,10 @@ import pytest
 from conftest import position_rmse
 from scipy.integrate import solve_ivp
 
-from ftcanalysis.controllers.cascade import N_CSTATE
 from ftcanalysis.metrics import METRIC_NAMES, from_traces
-from ftcanalysis.model.state import N_STATES, STATE_NAMES
+from ftcanalysis.model.state import CHANNELS, N_STATES, STATE_NAMES
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import TRACE_NAMES, closed_loop_step, compare, simulate
+from ftcanalysis.simulator import TRACE_NAMES, closed_loop_step, compare, simulate
 
 
 def test_rk4_matches_solve_ivp_on_the_sampled_data_pid_loop():
@@ -21,8 +20,8 @@ def test_rk4_matches_solve_ivp_on_the_sampled_data_pid_loop():
     scenario = load_scenario("paper-nominal", ["duration=2.0"])
     result = simulate(scenario, "pid", traces=True, trace_every=1)
     states = np.column_stack([result.trace(0)[n] for n in STATE_NAMES])
-    control, plant = closed_loop_step(scenario, "pid")
-    x, cs = np.zeros(N_STATES), np.zeros(N_CSTATE)
+    control, plant, cs = closed_loop_step(scenario, "pid")
+    x = np.zeros(N_STATES)
     dt = scenario.dt
     worst = 0.0
     for k in range(scenario.n_steps):
@@ -107,7 +106,7 @@ def test_constant_disturbance_smc_offset_and_ndo_removes_it():
     scenario = load_scenario("paper-nominal", HOVER_Z)
     r = compare(scenario, ["smc", "ndo-smc"], traces=True, trace_every=100)
     smc, ndo = r.trace(0), r.trace(1)
-    g = scenario.controllers.smc.position
+    g = scenario.controllers["smc"].position
     # s' = -eps sign(s) - eta s - D = 0 and s = c e at rest: e = -(|D| - eps) / (c eta)
     expected = -(1.0 - g.eps) / (g.c * g.eta)
     assert smc["z_ref"][-1] - smc["z"][-1] == pytest.approx(expected, rel=1e-6)
@@ -142,10 +141,12 @@ def test_divergence_statuses():
 
 def test_trace_columns_and_nan_free_ok_runs():
     r = simulate(load_scenario("paper-fault-accel", ["duration=3.0"]), "ndo-smc", traces=True)
-    assert r.traces.shape[2] == len(TRACE_NAMES)
+    # the fixed columns, then the controller's other outputs (the virtual controls bU_*)
+    assert r.trace_names == TRACE_NAMES + tuple(f"bU_{c}" for c in CHANNELS)
+    assert r.traces.shape[2] == len(r.trace_names)
     tr = r.trace(0)
     assert len(tr["t"]) == 301
-    for name in TRACE_NAMES:
+    for name in r.trace_names:
         assert np.all(np.isfinite(tr[name])), name
     for name in METRIC_NAMES:
         if not name.startswith(("overshoot", "settling", "steady")):

@@ -21,7 +21,7 @@ from ftcanalysis.params import (
     VehicleParams,
 )
 from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulate import simulate
+from ftcanalysis.simulator import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -144,7 +144,7 @@ def test_v_dot_formula_along_a_simulated_flight():
     for dt in (0.001, 0.0005):
         s = load_scenario("paper-nominal", ["duration=3.0", f"dt={dt}"])
         tr = simulate(s, "ndo-smc", traces=True, trace_every=1).trace(0)
-        g = s.controllers.ndo_smc
+        g = s.controllers["ndo-smc"]
         for ch, loop in (("x", P), ("pitch", A)):
             S, Dt = tr[f"s_{ch}"], tr[f"D_{ch}"] - tr[f"Dhat_{ch}"]
             if loop is P:

@@ -60,7 +60,10 @@ def _plain(doc):
 
 
 def _cached(kind, scenario, compute, use_cache):
-    key = {"scenario": scenario.to_dict()}
+    from ..controllers import controller_names, source_key
+
+    key = {"scenario": scenario.to_dict(),
+           "controllers": {name: source_key(name) for name in controller_names()}}
     doc = load_json(kind, key) if use_cache else None
     if doc is None:
         doc = _plain(compute())

@@ -29,7 +29,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..controllers import CONTROLLERS
+from ..controllers import controller_names, get_controller
+from ..model.dynamics import channel_drag
 from ..model.state import CHANNELS, N_STATES
 from ..observers import sign_coefficient
 from .hover import hover_disturbance
@@ -37,7 +38,11 @@ from .hover import hover_disturbance
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
            "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
            "LinearAnalysis",
-           "SWITCHING_TREATMENT", "ACTUATOR", "cascade_rho_min", "DRIVING_ANGLE"]
+           "SWITCHING_TREATMENT", "ACTUATOR", "cascade_rho_min", "DRIVING_ANGLE",
+           "NO_LINEAR_MODEL"]
+
+#: What ``ftc linear`` and the report show for a controller without a ``linearize`` hook.
+NO_LINEAR_MODEL = "no linear model"
 
 #: Which actuator's effectiveness ``rho_i`` acts on each channel (thrust for x, y and z).
 ACTUATOR = {"x": 0, "y": 0, "z": 0, "roll": 1, "pitch": 2, "yaw": 3}
@@ -109,41 +114,30 @@ def channel_plant(lin, ch, command_filter, vehicle):
                  name=f"plant_{ch}")
 
 
-def _drag(ch, vehicle):
-    m = vehicle.mass
-    return {"x": vehicle.K1 / m, "y": vehicle.K2 / m, "z": vehicle.K3 / m,
-            "roll": vehicle.K4 / vehicle.Ix, "pitch": vehicle.K5 / vehicle.Iy,
-            "yaw": vehicle.K6 / vehicle.Iz}[ch]
+def _ss(law, inputs, output, name):
+    """python-control ``StateSpace`` of a component's :class:`LinearLaw`."""
+    ct = _ct()
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in law[:4])
+    n = A.shape[0] if A.size else 0
+    A = A.reshape(n, n)
+    B = B.reshape(n, len(inputs))
+    C = C.reshape(1, n)
+    states = list(law.states) if law.states and len(law.states) == n else n
+    return ct.ss(A, B, C, D.reshape(1, len(inputs)), inputs=inputs, outputs=[output],
+                 states=states, name=name)
 
 
 def controller(ch, name, scenario):
-    """Linear controller of one channel: inputs q, q'; output U (acceleration units)."""
-    ct = _ct()
-    specs = scenario.controllers
-    a = _drag(ch, scenario.vehicle)
-    position = ch in CHANNELS[:3]
-    if name == "pid":
-        g = specs.pid.position if position else specs.pid.attitude
-        return ct.ss([[0.0]], [[1.0, 0.0]], [[-g.ki]], [[-g.kp, -g.kd]], inputs=["q", "v"],
-                     outputs=["U"], name=f"pid_{ch}")
-    smc = specs.ndo_smc if name == "ndo-smc" else specs.smc
-    if position:
-        p = smc.position
-        static = np.array([[-p.c * p.eta, a - (p.c + p.eta)]])
-    else:
-        static = np.array([[0.0, a - smc.attitude.c]])
-    if name == "smc":
-        return ct.ss([], np.zeros((0, 2)), np.zeros((1, 0)), static, inputs=["q", "v"],
-                     outputs=["U"], name=f"smc_{ch}")
-    obs = specs.ndo_smc.observer
-    o = obs.position if position else obs.attitude
-    k, sigma = o.R * o.a1 * o.w1, sign_coefficient(obs.sign)
-    # xhat' = -a v + U + Dhat with U = static(q, v) - Dhat;
-    # Dhat' = k (v - xhat) + sigma R a2 w2 Dhat
-    Ak = np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]])
-    Bk = np.array([[static[0, 0], static[0, 1] - a], [0.0, k]])
-    return ct.ss(Ak, Bk, [[0.0, -1.0]], static, inputs=["q", "v"], outputs=["U"],
-                 states=["xhat", "Dhat"], name=f"ndo_smc_{ch}")
+    """Linear controller of one channel: inputs q, q'; output U (acceleration units).
+
+    The controller component's ``linearize`` hook gives the law; None when it has none (the
+    analysis then reports :data:`NO_LINEAR_MODEL` for it).
+    """
+    cls = get_controller(name)
+    law = cls.linearize(scenario, ch) if cls.linearize is not None else None
+    if law is None:
+        return None
+    return _ss(law, ["q", "v"], "U", f"{name.replace('-', '_')}_{ch}")
 
 
 def loop(plant, ctrl):
@@ -197,25 +191,11 @@ DRIVING_ANGLE = {"x": "pitch", "y": "roll"}
 
 def _attitude_tracker(att, name, scenario):
     """Attitude law with its reference feed-forward: inputs r, r', r'', q, q'; output U."""
-    ct = _ct()
-    specs = scenario.controllers
-    a = _drag(att, scenario.vehicle)
-    names = dict(inputs=["r", "rd", "rdd", "aq", "av"], outputs=["Ua"])
-    if name == "pid":
-        g = specs.pid.attitude
-        # U = r'' + kp (r - q) + kd (r' - q') + ki xi, xi' = r - q
-        return ct.ss([[0.0]], [[1.0, 0.0, 0.0, -1.0, 0.0]], [[g.ki]],
-                     [[g.kp, g.kd, 1.0, -g.kp, -g.kd]], **names)
-    c = (specs.ndo_smc if name == "ndo-smc" else specs.smc).attitude.c
-    static = np.array([[0.0, c, 1.0, 0.0, a - c]])       # U = r'' + a q' + c (r' - q')
-    if name == "smc":
-        return ct.ss([], np.zeros((0, 5)), np.zeros((1, 0)), static, **names)
-    obs = specs.ndo_smc.observer
-    o = obs.attitude
-    k, sigma = o.R * o.a1 * o.w1, sign_coefficient(obs.sign)
-    Bk = np.array([static[0] + np.array([0, 0, 0, 0, -a]), [0, 0, 0, 0, k]])
-    return ct.ss([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]], Bk, [[0.0, -1.0]], static,
-                 **names)
+    cls = get_controller(name)
+    law = cls.linear_tracker(scenario, att) if cls.linear_tracker is not None else None
+    if law is None:
+        return None
+    return _ss(law, ["r", "rd", "rdd", "aq", "av"], "Ua", f"{name.replace('-', '_')}_{att}")
 
 
 def cascade_rho_min(ch, name, scenario):
@@ -229,13 +209,15 @@ def cascade_rho_min(ch, name, scenario):
     ct = _ct()
     att = DRIVING_ANGLE[ch]
     K = controller(ch, name, scenario)
+    tracker = _attitude_tracker(att, name, scenario)
+    if K is None or tracker is None:
+        return None
     pos_ctrl = ct.ss(K.A, K.B, K.C, K.D, inputs=["xq", "xv"], outputs=["U"], name="pos")
     w, z = scenario.command_filter.omega, scenario.command_filter.zeta
     filt = ct.ss([[0, 1], [-w * w, -2 * z * w]], [[0], [w * w]],
                  [[1, 0], [0, 1], [-w * w, -2 * z * w]], [[0], [0], [w * w]],
                  inputs=["U"], outputs=["r", "rd", "rdd"], name="filter")
-    tracker = _attitude_tracker(att, name, scenario)
-    a_att, a_pos = _drag(att, scenario.vehicle), _drag(ch, scenario.vehicle)
+    a_att, a_pos = channel_drag(att, scenario.vehicle), channel_drag(ch, scenario.vehicle)
     att_plant = ct.ss([[0, 1], [0, -a_att]], [[0], [1]], np.eye(2), np.zeros((2, 1)),
                       inputs=["ua"], outputs=["aq", "av"], name="attitude")
     pos_plant = ct.ss([[0, 1], [0, -a_pos]], [[0, 0], [1, 1]], np.eye(2), np.zeros((2, 2)),
@@ -312,25 +294,15 @@ def bode(system, omega):
 
 
 def _capacity(ch, name, scenario):
-    """Largest constant lumped disturbance (|D|) the controller can supply at hover."""
-    from .lyapunov import reachable_range
-
-    specs = scenario.controllers
-    position = ch in CHANNELS[:3]
-    if name == "pid":
-        return (specs.pid.position if position else specs.pid.attitude).i_limit
-    if name == "ndo-smc":
-        obs = specs.ndo_smc.observer
-        return reachable_range(scenario.duration, obs.position if position else obs.attitude)
-    if position:
-        return np.inf
-    a = specs.smc.attitude
-    r = a.c * scenario.divergence.tilt
-    return a.k1 * r ** a.alpha + a.k2 * r ** a.beta
+    """Largest constant lumped disturbance (|D|) the controller can supply at hover, or None."""
+    cls = get_controller(name)
+    return None if cls.capacity is None else cls.capacity(scenario, ch)
 
 
 def _rho_min_with_bias(ch, name, scenario, rho_min):
     capacity = _capacity(ch, name, scenario)
+    if capacity is None:
+        return None
     idx = ACTUATOR[ch]
 
     def fits(rho):
@@ -382,13 +354,24 @@ class LinearAnalysis:
     numbers: dict = field(default_factory=dict)
 
 
-def linear_analysis(scenario, controllers=tuple(CONTROLLERS)):
+def linear_analysis(scenario, controllers=None):
     """Linear analysis of every channel and controller of a scenario at hover.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controllers : sequence of str, optional
+        Registered controller names (default: all). A controller without a ``linearize`` hook
+        gets ``{"linear_model": False, "note": "no linear model"}`` in ``numbers`` and no
+        python-control objects.
 
     Returns
     -------
     LinearAnalysis
     """
+    controllers = controller_names() if controllers is None else list(controllers)
+    for name in controllers:
+        get_controller(name)
     lin = linearize_hover(scenario.vehicle)
     out = LinearAnalysis(linearization=lin)
     loops_doc = {}
@@ -404,11 +387,14 @@ def linear_analysis(scenario, controllers=tuple(CONTROLLERS)):
                 amps[float(d.omega)] = amps.get(float(d.omega), 0.0) + abs(d.amplitude)
         for name in controllers:
             K = controller(ch, name, scenario)
+            if K is None:
+                loops_doc[ch][name] = {"linear_model": False, "note": NO_LINEAR_MODEL}
+                continue
             L = loop(plant, K)
             cl = closed_loop(plant, K)
             out.controllers[ch][name], out.loops[ch][name] = K, L
             out.closed_loops[ch][name] = cl
-            doc = loop_margins(L, plant, K)
+            doc = {"linear_model": True, **loop_margins(L, plant, K)}
             doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
             if ch in DRIVING_ANGLE:
                 doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario)
@@ -417,7 +403,7 @@ def linear_analysis(scenario, controllers=tuple(CONTROLLERS)):
             doc["disturbance_gain"] = {f"{w:g}": g for w, g in gains.items()}
             doc["predicted_error_amplitude"] = {f"{w:g}": gains[w] * amps[w] for w in freqs}
             loops_doc[ch][name] = doc
-    obs = scenario.controllers.ndo_smc.observer
+    obs = scenario.controllers["ndo-smc"].observer
     obs_doc = {}
     for loop_name, gains, chans in (("position", obs.position, CHANNELS[:3]),
                                     ("attitude", obs.attitude, CHANNELS[3:])):

@@ -28,7 +28,7 @@ import sympy as sp
 from scipy.optimize import brentq
 
 from ..model.state import CHANNELS
-from ..observers import sign_coefficient
+from ..observers import reach_time, reachable_range, sign_coefficient
 from .hover import hover_disturbance
 
 __all__ = ["position_loop", "attitude_loop", "observer_linearisation", "reach_time_expr",
@@ -124,47 +124,6 @@ def reach_time_expr():
     return dict(T=sp.simplify(integral / (R * a1 * w2)), D=D, symbols=(R, a1, w2))
 
 
-def reach_time(D, gains):
-    """Least time (s) for the estimate to reach ``|D|`` from 0 (``inf`` if it never does).
-
-    ``T = I(Y) / (R w2)`` with ``Y = w2 |D| / R`` and ``I(Y) = int_0^Y dy / (a1 - a2 tanh y)``:
-    ``(exp(2Y) - 1) / (4 a) + Y / (2 a)`` for ``a1 = a2 = a``, otherwise
-    ``Y / (a1 + a2) + a2 / (a1^2 - a2^2) ln(((a1 - a2) e^{2Y} + a1 + a2) / (2 a1))`` (partial
-    fractions in ``u = e^{2Y}``), finite for ``a1 < a2`` only below ``Y = artanh(a1 / a2)``.
-    """
-    R, a, b, w2 = gains.R, gains.a1, gains.a2, gains.w2
-    D = abs(D)
-    if not np.isfinite(D):
-        return np.inf
-    Y = w2 * D / R
-    if np.isclose(a, b, rtol=1e-12, atol=0):
-        if Y > 350:
-            return np.inf
-        integral = np.expm1(2 * Y) / (4 * a) + Y / (2 * a)
-    elif a > b:
-        log = 2 * Y + np.log(((a - b) + (a + b) * np.exp(-2 * Y)) / (2 * a))
-        integral = Y / (a + b) + b / (a * a - b * b) * log
-    else:
-        if Y >= np.arctanh(a / b):
-            return np.inf
-        log = np.log(((a - b) * np.exp(2 * Y) + (a + b)) / (2 * a))
-        integral = Y / (a + b) + b / (a * a - b * b) * log
-    return float(integral / (R * w2))
-
-
-def reachable_range(duration, gains):
-    """Largest ``|D|`` the estimate can reach from 0 within ``duration`` (s)."""
-    if gains.a1 < gains.a2 and not np.isclose(gains.a1, gains.a2, rtol=1e-12, atol=0):
-        hi = gains.R / gains.w2 * np.arctanh(gains.a1 / gains.a2)   # asymptote of the bound
-        return float(brentq(lambda d: min(reach_time(d, gains), 1e300) - duration, 0.0, hi,
-                            xtol=1e-12))
-    hi = 1.0
-    while reach_time(hi, gains) < duration:
-        hi *= 2.0
-    return float(brentq(lambda d: min(reach_time(d, gains), 1e300) - duration, 0.0, hi,
-                        xtol=1e-12))
-
-
 def ultimate_bound(delta, gains):
     """``r`` with ``k1 r^alpha + k2 r^beta = delta``: ``V' < 0`` for ``|s| > r``."""
     if delta <= 0:
@@ -221,7 +180,7 @@ def check(scenario, trace=None):
         ``conditions`` (list of ``{id, holds, expression, latex, mathml, detail, values}``),
         ``observer``, ``position_smc``, ``attitude_smc``, ``required`` (see ``ftc check``).
     """
-    ndo = scenario.controllers.ndo_smc
+    ndo = scenario.controllers["ndo-smc"]
     obs = ndo.observer
     sigma = sign_coefficient(obs.sign)
     lin = observer_linearisation()
@@ -343,7 +302,7 @@ def _estimation_error_bounds(scenario, req, reach, trace):
             mask = np.ones_like(trace["t"], dtype=bool)
         return {c: float(np.max(np.abs(trace[f"D_{c}"][mask] - trace[f"Dhat_{c}"][mask])))
                 for c in CHANNELS}
-    obs = scenario.controllers.ndo_smc.observer
+    obs = scenario.controllers["ndo-smc"].observer
     out = {}
     for ch in CHANNELS:
         gains = obs.position if ch in CHANNELS[:3] else obs.attitude

@@ -25,7 +25,7 @@ from .._config import build
 from .._output import SWEEP_FILES, dumps, write_atomic
 from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
-from ..simulate import simulate
+from ..simulator import simulate
 from .spec import case_table
 from .store import ResultStore, StoreError
 from .summary import summarize

@@ -1,97 +1,246 @@
-"""Controllers: PID, SMC and NDO-SMC on the same cascade (layer L3).
+"""The controller registry and the built-in controllers (layer L3).
 
-The registry :data:`CONTROLLERS` maps the command-line names to their descriptions; the gain
-tables of a scenario are :class:`ControllerSpecs`. ``smc`` is the NDO-SMC law with the observer
-switched off (DESIGN.md, reading 5); it has its own gain tables so that the two can be tuned apart.
+:data:`CONTROLLERS` maps a name to its component class (the contract is in
+:mod:`ftcanalysis.components`), as scipy's ``METHODS`` maps names to solvers. The built-ins
+``pid``, ``smc`` and ``ndo-smc`` are registered like any user controller; users add theirs with
+:func:`register_controller`, a plugin file (:func:`load_plugin`, ``--plugin PATH.py``) or the
+entry-point group ``ftcanalysis.controllers`` of an installed package. An unknown name is an
+error that names the closest registered one, never a fall-through to another controller.
 """
 
-from dataclasses import dataclass, field
+import difflib
+import hashlib
+import importlib.util
+import sys
+from collections.abc import Mapping
+from pathlib import Path
 
-import numpy as np
+from .._config import ConfigError, build, check, format_value, line_safe, to_dict
+from ..components import check_controller
+from .pid import PID, PIDSpec
+from .smc import NDOSMC, SMC, NDOSMCSpec, SMCSpec
 
-from ..observers import ObserverSpec, sign_coefficient
-from ..params import (
-    PID_ATTITUDE_DEFAULT,
-    CommandFilter,
-    PIDGains,
-    SMCAttitudeGains,
-    SMCPositionGains,
-    param,
-)
-from .smc import SWITCHING
+__all__ = ["CONTROLLERS", "register_controller", "get_controller", "controller_names",
+           "load_plugin", "load_plugins", "source_key", "ControllerTable", "PIDSpec", "SMCSpec", "NDOSMCSpec",
+           "ENTRY_POINT_GROUP"]
 
-__all__ = ["CONTROLLERS", "ControllerSpecs", "PIDSpec", "SMCSpec", "NDOSMCSpec", "pack_gains",
-           "controller_code"]
+ENTRY_POINT_GROUP = "ftcanalysis.controllers"
 
-#: name -> one-line description (the names the CLI and scenario files use).
-CONTROLLERS = {
-    "pid": "cascade PID with integral action, anti-windup and reference feed-forward",
-    "smc": "sliding-mode control (exponential / double-power reaching laws), no observer",
-    "ndo-smc": "sliding-mode control with the tanh disturbance observer's estimate compensated",
-}
+#: name -> controller class, in registration order (built-ins first).
+CONTROLLERS = {}
+_ENTRY_POINTS = {"loaded": False}
+_PLUGINS = {}          # resolved path -> (content hash, module, names registered)
 
 
-def controller_code(name):
-    """Index of a controller name in :data:`CONTROLLERS` (the kernels' code)."""
-    return list(CONTROLLERS).index(name)
+def register_controller(cls):
+    """Register a controller class (see :mod:`ftcanalysis.components` for the contract).
+
+    Registering the same class again does nothing; another class under a registered name is an
+    error.
+
+    Returns
+    -------
+    type
+        ``cls``, so that this can decorate a class.
+
+    Raises
+    ------
+    ConfigError
+        When the class does not fit the contract or its name is taken.
+    """
+    problems = check_controller(cls)
+    if problems:
+        raise ConfigError([f"controller {getattr(cls, 'name', cls)!r}: {p}" for p in problems])
+    old = CONTROLLERS.get(cls.name)
+    if old is not None and old is not cls:
+        if _same_definition(old, cls):
+            return old
+        raise ConfigError([f"controller {cls.name!r}: the name is already registered "
+                           f"(by {old.__module__}.{old.__qualname__})"])
+    CONTROLLERS[cls.name] = cls
+    return cls
 
 
-@dataclass(frozen=True)
-class PIDSpec:
-    """Gains of the cascade PID."""
-
-    position: PIDGains = field(default_factory=PIDGains)
-    attitude: PIDGains = field(default_factory=lambda: PID_ATTITUDE_DEFAULT)
+def _same_definition(a, b):
+    """The same class from the same file loaded twice (a plugin imported again)."""
+    return (a.__qualname__ == b.__qualname__ and a.source_files() == b.source_files()
+            and a.__module__ == b.__module__)
 
 
-@dataclass(frozen=True)
-class SMCSpec:
-    """Gains of the sliding-mode laws (the paper's values by default)."""
+def _load_entry_points():
+    if _ENTRY_POINTS["loaded"]:
+        return
+    _ENTRY_POINTS["loaded"] = True
+    from importlib.metadata import entry_points
 
-    switching: str = param("sign", "", "sign | sat | tanh", choices=SWITCHING)
-    position: SMCPositionGains = field(default_factory=SMCPositionGains)
-    attitude: SMCAttitudeGains = field(default_factory=SMCAttitudeGains)
-
-
-@dataclass(frozen=True)
-class NDOSMCSpec(SMCSpec):
-    """Sliding-mode gains plus the observer."""
-
-    observer: ObserverSpec = field(default_factory=ObserverSpec)
-
-
-@dataclass(frozen=True)
-class ControllerSpecs:
-    """The ``[controllers]`` table of a scenario."""
-
-    pid: PIDSpec = field(default_factory=PIDSpec)
-    smc: SMCSpec = field(default_factory=SMCSpec)
-    ndo_smc: NDOSMCSpec = param(NDOSMCSpec(), key="ndo-smc")
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            register_controller(ep.load())
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a broken package is reported, not raised
+            raise ConfigError([f"entry point {ep.name} ({ep.value}): cannot be loaded "
+                               f"({exc.__class__.__name__}: {line_safe(exc)})"]) from None
 
 
-# Layout of the gain vector handed to the kernels (see cascade.control_step).
-G_CODE, G_SWITCH = 0, 1
-G_SMC_POS = 2       # c, eps, eta, boundary
-G_SMC_ATT = 6       # c, k1, k2, alpha, beta, boundary
-G_SIGMA = 12
-G_OBS_POS = 13      # R, a1, a2, w1, w2
-G_OBS_ATT = 18
-G_PID_POS = 23      # kp, ki, kd, i_limit
-G_PID_ATT = 27
-G_FILTER = 31       # omega, zeta
-N_GAINS = 33
+def controller_names():
+    """Names of every registered controller, built-ins first."""
+    _load_entry_points()
+    return list(CONTROLLERS)
 
 
-def pack_gains(specs: ControllerSpecs, controller: str, command_filter: CommandFilter):
-    """Gain vector of one run (shape ``(N_GAINS,)``) for the named controller."""
-    smc = specs.ndo_smc if controller == "ndo-smc" else specs.smc
-    obs = specs.ndo_smc.observer
-    g = np.concatenate([
-        [controller_code(controller), SWITCHING.index(smc.switching)],
-        smc.position.pack(), smc.attitude.pack(),
-        [sign_coefficient(obs.sign)], obs.position.pack(), obs.attitude.pack(),
-        specs.pid.position.pack(), specs.pid.attitude.pack(),
-        command_filter.pack(),
-    ])
-    assert g.shape == (N_GAINS,)
-    return g
+def get_controller(name, source="controller"):
+    """The controller class registered as ``name``.
+
+    Raises
+    ------
+    ConfigError
+        ``source: name: unknown controller (choose from ...); did you mean '...'?``
+    """
+    names = controller_names()
+    if isinstance(name, str) and name in CONTROLLERS:
+        return CONTROLLERS[name]
+    close = difflib.get_close_matches(str(name), names, n=1, cutoff=0.5)
+    hint = f"; did you mean '{close[0]}'?" if close else ""
+    shown = line_safe(name) if isinstance(name, str) else format_value(name)
+    raise ConfigError([f"{source}: {shown}: unknown controller (choose from "
+                       f"{', '.join(names)}){hint}"])
+
+
+def source_key(name):
+    """Hash (16 hex digits) of the class name and files that define a controller: what compiled
+    kernels and cached analyses of it are keyed by."""
+    cls = get_controller(name)
+    digest = hashlib.sha256(f"{name}|{cls.__module__}.{cls.__qualname__}".encode())
+    for path in cls.source_files():
+        try:
+            with open(path, "rb") as fh:
+                digest.update(fh.read())
+        except OSError:
+            digest.update(path.encode())
+    return digest.hexdigest()[:16]
+
+
+def load_plugin(path):
+    """Import a plugin file, which registers controllers with :func:`register_controller`.
+
+    Loading the same unchanged file again does nothing.
+
+    Returns
+    -------
+    list of str
+        Names of the controllers the file registered (or had registered).
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read or imported, or registers no controller.
+    """
+    label = str(path)
+    p = Path(path)
+    if p.suffix != ".py":
+        raise ConfigError([f"{label}: --plugin: must be a Python file (.py)"])
+    try:
+        data = p.read_bytes()
+        resolved = str(p.resolve())
+    except OSError as exc:
+        raise ConfigError([f"{label}: --plugin: cannot be read ({exc.strerror})"]) from None
+    digest = hashlib.sha256(data).hexdigest()[:12]
+    known = _PLUGINS.get(resolved)
+    if known is not None and known[0] == digest:
+        return known[2]
+    module_name = f"ftcanalysis_plugin_{_identifier(p.stem)}_{digest}"
+    before = dict(CONTROLLERS)
+    spec = importlib.util.spec_from_file_location(module_name, resolved)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except ConfigError as exc:
+        del sys.modules[module_name]
+        raise ConfigError([f"{label}: {line}" for line in exc.problems]) from None
+    except Exception as exc:  # noqa: BLE001 - any error of user code is reported on one line
+        del sys.modules[module_name]
+        for name in set(CONTROLLERS) - set(before):
+            del CONTROLLERS[name]
+        raise ConfigError([f"{label}: cannot be loaded ({exc.__class__.__name__}: "
+                           f"{line_safe(exc)})"]) from None
+    names = [n for n, c in CONTROLLERS.items() if c.__module__ == module_name]
+    if not names:
+        raise ConfigError([f"{label}: registers no controller (call "
+                           "ftcanalysis.register_controller(YourController) in the file)"])
+    _PLUGINS[resolved] = (digest, module, names)
+    return names
+
+
+def load_plugins(paths):
+    """:func:`load_plugin` of every path; returns the names registered."""
+    names = []
+    for path in paths or ():
+        names += load_plugin(path)
+    return names
+
+
+def _identifier(text):
+    return "".join(c if c.isalnum() else "_" for c in text) or "plugin"
+
+
+class ControllerTable(Mapping):
+    """The ``[controllers]`` table of a scenario: controller name -> its ``Params`` instance.
+
+    Every registered controller has an entry (its defaults unless the scenario sets some keys);
+    a controller registered after the scenario was built gets its defaults.
+    """
+
+    def __init__(self, params=None):
+        self._params = dict(params or {})
+
+    def __getitem__(self, name):
+        if name not in self._params:
+            return get_controller(name, "controllers").Params()
+        return self._params[name]
+
+    def __iter__(self):
+        return iter(dict.fromkeys([*controller_names(), *self._params]))
+
+    def __len__(self):
+        return len(list(iter(self)))
+
+    def __repr__(self):
+        return f"ControllerTable({dict(self._params)!r})"
+
+    def __eq__(self, other):
+        return isinstance(other, ControllerTable) and self.config_dict() == other.config_dict()
+
+    def __hash__(self):
+        return hash(repr(sorted(self._params.items())))
+
+    @classmethod
+    def config_check(cls, data, where):
+        """Problems of a ``[controllers]`` table (``(key, message)`` pairs)."""
+        if not isinstance(data, dict):
+            return [(where, f"must be a table (got {format_value(data)})")]
+        problems = []
+        names = controller_names()
+        for key, value in data.items():
+            if key not in CONTROLLERS:
+                close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.5)
+                hint = f"; did you mean '{close[0]}'?" if close else ""
+                problems.append((f"{where}.{line_safe(key)}", "unknown controller (choose from "
+                                 f"{', '.join(names)}){hint}"))
+                continue
+            problems += check(CONTROLLERS[key].Params, value, f"{where}.{key}")
+        return problems
+
+    @classmethod
+    def config_build(cls, data):
+        """The table from validated TOML data."""
+        return cls({name: build(CONTROLLERS[name].Params, table) for name, table in data.items()})
+
+    def config_dict(self):
+        """TOML-shaped dict of every entry."""
+        return {name: to_dict(self[name]) for name in self}
+
+
+for _cls in (PID, SMC, NDOSMC):
+    register_controller(_cls)

@@ -1,4 +1,4 @@
-"""Sliding-mode laws of the paper (layer L3).
+"""Sliding-mode control of the paper, with and without the disturbance observer (layer L3).
 
 With ``e = q_d - q`` and ``s = e' + c e`` on a channel ``q'' = f + b U + D``:
 
@@ -11,16 +11,45 @@ With ``e = q_d - q`` and ``s = e' + c e`` on a channel ``q'' = f + b U + D``:
       b U = q_d'' - f - Dhat + c e' + k1 |s|^alpha sw(s) + k2 |s|^beta sw(s)
 
 ``sw`` is the paper's ``sign`` by default, or ``sat(s / boundary)`` or ``tanh(s / boundary)``.
-``Dhat`` is the observer's estimate for NDO-SMC and zero for plain SMC.
+``ndo-smc`` compensates the tanh observer's estimate ``Dhat`` (:mod:`ftcanalysis.observers`,
+advanced once per control instant after the laws); ``smc`` is the same law with ``Dhat = 0``
+(the paper's "SMC" baseline), with its own gain tables so that the two can be tuned apart.
 """
+
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._jit import njit
+from ..components import Controller, Layout, LinearLaw
+from ..model.dynamics import VEHICLE, channel_drag, drift_terms
+from ..model.state import CHANNELS, STATE
+from ..observers import ObserverSpec, ndo_update, reachable_range, sign_coefficient
+from ..params import SMCAttitudeGains, SMCPositionGains, param
+from ..trajectory import REFERENCE
+from .allocation import allocate
+from .cascade import CASCADE_OUTPUTS, FILTER_STATE, attitude_references, cascade_layout
 
-__all__ = ["SWITCHING", "switch", "position_law", "attitude_law"]
+__all__ = ["SWITCHING", "SMC", "NDOSMC", "SMCSpec", "NDOSMCSpec", "switch", "position_law",
+           "attitude_law"]
 
 SWITCHING = ("sign", "sat", "tanh")
+
+
+@dataclass(frozen=True)
+class SMCSpec:
+    """Gains of the sliding-mode laws (the paper's values by default)."""
+
+    switching: str = param("sign", "", "sign | sat | tanh", choices=SWITCHING)
+    position: SMCPositionGains = field(default_factory=SMCPositionGains)
+    attitude: SMCAttitudeGains = field(default_factory=SMCAttitudeGains)
+
+
+@dataclass(frozen=True)
+class NDOSMCSpec(SMCSpec):
+    """Sliding-mode gains plus the observer."""
+
+    observer: ObserverSpec = field(default_factory=ObserverSpec)
 
 
 @njit
@@ -58,3 +87,202 @@ def _power(x, p):
     if p == 1.5:
         return x * np.sqrt(x)
     return x ** p
+
+
+# Layouts. SMC's are prefixes of NDO-SMC's, so that one compiled cascade serves both.
+_SMC_STATE = FILTER_STATE
+_NDO_STATE = FILTER_STATE + Layout([f"xhat_{c}" for c in CHANNELS]
+                                   + [f"Dhat_{c}" for c in CHANNELS])
+_SMC_PARAMS = cascade_layout(SMCSpec)
+_NDO_PARAMS = cascade_layout(NDOSMCSpec)
+_SMC_OUTPUTS = CASCADE_OUTPUTS + Layout([f"s_{c}" for c in CHANNELS])
+_NDO_OUTPUTS = _SMC_OUTPUTS + Layout([f"Dhat_{c}" for c in CHANNELS])
+for _short, _long in ((_SMC_STATE, _NDO_STATE), (_SMC_PARAMS, _NDO_PARAMS),
+                      (_SMC_OUTPUTS, _NDO_OUTPUTS)):
+    assert _long.names[:_short.size] == _short.names
+_Z, _P, _O = _NDO_STATE.at, _NDO_PARAMS.at, _NDO_OUTPUTS.at
+_F = FILTER_STATE.at
+_S, _R, _V = STATE.at, REFERENCE.at, VEHICLE.at
+
+
+@njit(inline="always")
+def _position_channel(i, f, dhat, y, ref, p, out, kind):
+    e = ref[_R.x + i] - y[_S.x + i]
+    edot = ref[_R.vx + i] - y[_S.vx + i]
+    bu, s = position_law(e, edot, ref[_R.ax + i], f, dhat, p[_P.position_c], p[_P.position_eps],
+                         p[_P.position_eta], kind, p[_P.position_boundary])
+    out[_O.bU_x + i] = bu
+    out[_O.s_x + i] = s
+
+
+@njit(inline="always")
+def _attitude_channel(j, f, dhat, value, rate, acc, y, p, veh, out, kind):
+    e = value - y[_S.roll + j]
+    edot = rate - y[_S.roll_rate + j]
+    bu, s = attitude_law(e, edot, acc, f, dhat, p[_P.attitude_c], p[_P.attitude_k1],
+                         p[_P.attitude_k2], p[_P.attitude_alpha], p[_P.attitude_beta], kind,
+                         p[_P.attitude_boundary])
+    out[_O.bU_roll + j] = bu
+    out[_O.U2 + j] = bu * veh[_V.Ix + j]
+    out[_O.roll_cmd + j] = value
+    out[_O.s_roll + j] = s
+
+
+@njit(inline="always")
+def _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat):
+    """The sliding-mode cascade with the estimates ``dhat`` (a 6-tuple; zeros for SMC).
+
+    The channels are written out rather than looped over so that the tuples are indexed by
+    constants (a tuple indexed in a loop, or a flag tested in every channel, costs a third of
+    the step or more).
+    """
+    kind = int(p[_P.switching])
+    _position_channel(0, f[0], dhat[0], y, ref, p, out, kind)
+    _position_channel(1, f[1], dhat[1], y, ref, p, out, kind)
+    _position_channel(2, f[2], dhat[2], y, ref, p, out, kind)
+    thrust, roll_raw, pitch_raw = allocate(out[_O.bU_x], out[_O.bU_y], out[_O.bU_z],
+                                           y[_S.yaw], veh[_V.mass])
+    out[_O.U1] = thrust
+    value, rate, acc = attitude_references(roll_raw, pitch_raw, ref, cs, p[_P.filter_omega],
+                                           p[_P.filter_zeta], dt)
+    _attitude_channel(0, f[3], dhat[3], value[0], rate[0], acc[0], y, p, veh, out, kind)
+    _attitude_channel(1, f[4], dhat[4], value[1], rate[1], acc[1], y, p, veh, out, kind)
+    _attitude_channel(2, f[5], dhat[5], value[2], rate[2], acc[2], y, p, veh, out, kind)
+
+
+@njit(inline="always")
+def _observe(i, f, y, cs, p, out, sigma, dt):
+    """Advance the observer of channel ``i``; its output is the estimate before the step."""
+    out[_O.Dhat_x + i] = cs[_Z.Dhat_x + i]
+    o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
+    cs[_Z.xhat_x + i], cs[_Z.Dhat_x + i] = ndo_update(
+        y[_S.vx + i], cs[_Z.xhat_x + i], cs[_Z.Dhat_x + i], f, out[_O.bU_x + i],
+        p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4], sigma, dt)
+
+
+@njit
+def smc_step(t, y, ref, cs, p, veh, dt, out):
+    """One control instant of SMC (the Controller step signature)."""
+    _sliding_laws(y, ref, cs, p, veh, dt, out, drift_terms(y, veh),
+                  (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+
+@njit
+def ndo_smc_step(t, y, ref, cs, p, veh, dt, out):
+    """One control instant of NDO-SMC: the laws with the estimates, then the observer step."""
+    f = drift_terms(y, veh)
+    if cs[_F.started] == 0.0:
+        for i in range(6):
+            cs[_Z.xhat_x + i] = y[_S.vx + i]
+    dhat = (cs[_Z.Dhat_x], cs[_Z.Dhat_y], cs[_Z.Dhat_z], cs[_Z.Dhat_roll], cs[_Z.Dhat_pitch],
+            cs[_Z.Dhat_yaw])
+    _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat)
+    sigma = -1.0 if p[_P.observer_sign] == 0.0 else 1.0
+    _observe(0, f[0], y, cs, p, out, sigma, dt)
+    _observe(1, f[1], y, cs, p, out, sigma, dt)
+    _observe(2, f[2], y, cs, p, out, sigma, dt)
+    _observe(3, f[3], y, cs, p, out, sigma, dt)
+    _observe(4, f[4], y, cs, p, out, sigma, dt)
+    _observe(5, f[5], y, cs, p, out, sigma, dt)
+
+
+class SMC(Controller):
+    """Sliding-mode control without the observer."""
+
+    name = "smc"
+    description = "sliding-mode control (exponential / double-power reaching laws), no observer"
+    Params = SMCSpec
+    state = _SMC_STATE
+    outputs = _SMC_OUTPUTS
+    step = smc_step
+
+    @classmethod
+    def layout(cls):
+        return cascade_layout(cls.Params)
+
+    @classmethod
+    def pack(cls, scenario):
+        return cls.layout().pack(scenario.command_filter, cls.params(scenario))
+
+    @classmethod
+    def _static(cls, scenario, ch):
+        """The law's linear part, switching terms dropped (inputs q, q')."""
+        spec = cls.params(scenario)
+        a = channel_drag(ch, scenario.vehicle)
+        if ch in CHANNELS[:3]:
+            p = spec.position
+            return np.array([[-p.c * p.eta, a - (p.c + p.eta)]])
+        return np.array([[0.0, a - spec.attitude.c]])
+
+    @classmethod
+    def linearize(cls, scenario, ch):
+        """Position ``U = a q' - (c + eta) q' - c eta q``; attitude ``U = a q' - c q'``."""
+        return LinearLaw(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
+                         cls._static(scenario, ch))
+
+    @classmethod
+    def _tracker_static(cls, scenario, ch):
+        a = channel_drag(ch, scenario.vehicle)
+        c = cls.params(scenario).attitude.c
+        return np.array([[0.0, c, 1.0, 0.0, a - c]])       # U = r'' + a q' + c (r' - q')
+
+    @classmethod
+    def linear_tracker(cls, scenario, ch):
+        return LinearLaw(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((1, 0)),
+                         cls._tracker_static(scenario, ch))
+
+    @classmethod
+    def capacity(cls, scenario, ch):
+        """Position: unlimited; attitude: until the ultimate error bound reaches the tilt."""
+        if ch in CHANNELS[:3]:
+            return np.inf
+        a = cls.params(scenario).attitude
+        r = a.c * scenario.divergence.tilt
+        return a.k1 * r ** a.alpha + a.k2 * r ** a.beta
+
+
+class NDOSMC(SMC):
+    """Sliding-mode control with the tanh disturbance observer's estimate compensated."""
+
+    name = "ndo-smc"
+    description = "sliding-mode control with the tanh disturbance observer's estimate compensated"
+    Params = NDOSMCSpec
+    state = _NDO_STATE
+    outputs = _NDO_OUTPUTS
+    step = ndo_smc_step
+
+    @classmethod
+    def _observer(cls, scenario, ch):
+        obs = cls.params(scenario).observer
+        gains = obs.position if ch in CHANNELS[:3] else obs.attitude
+        return gains, sign_coefficient(obs.sign)
+
+    @classmethod
+    def linearize(cls, scenario, ch):
+        """The SMC law plus the linearised observer, fed with the commanded ``U``.
+
+        ``xhat' = -a v + U + Dhat`` with ``U = static(q, v) - Dhat``;
+        ``Dhat' = k (v - xhat) + sigma R a2 w2 Dhat``, ``k = R a1 w1``.
+        """
+        static = cls._static(scenario, ch)
+        a = channel_drag(ch, scenario.vehicle)
+        o, sigma = cls._observer(scenario, ch)
+        k = o.R * o.a1 * o.w1
+        A = np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]])
+        B = np.array([[static[0, 0], static[0, 1] - a], [0.0, k]])
+        return LinearLaw(A, B, np.array([[0.0, -1.0]]), static, ("xhat", "Dhat"))
+
+    @classmethod
+    def linear_tracker(cls, scenario, ch):
+        static = cls._tracker_static(scenario, ch)
+        a = channel_drag(ch, scenario.vehicle)
+        o, sigma = cls._observer(scenario, ch)
+        k = o.R * o.a1 * o.w1
+        B = np.array([static[0] + np.array([0, 0, 0, 0, -a]), [0, 0, 0, 0, k]])
+        return LinearLaw(np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]]), B,
+                         np.array([[0.0, -1.0]]), static, ("xhat", "Dhat"))
+
+    @classmethod
+    def capacity(cls, scenario, ch):
+        """The observer's reachable range in the run's duration."""
+        return reachable_range(scenario.duration, cls._observer(scenario, ch)[0])

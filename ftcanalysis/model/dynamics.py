@@ -10,17 +10,20 @@ the batch form for notebooks and tests.
 import numpy as np
 
 from .._jit import cached_njit, njit
+from ..layout import Layout
 from ..params import PAPER_VEHICLE, VehicleParams
-from .state import N_CHANNELS, N_INPUTS, N_STATES
+from .state import N_CHANNELS, N_INPUTS, N_STATES, STATE
 
-__all__ = ["rhs", "plant_rhs", "drift"]
+__all__ = ["rhs", "plant_rhs", "drift", "drift_terms", "channel_drag", "VEHICLE"]
 
-# Positions in VehicleParams.pack() (declaration order of the dataclass).
-_M, _G, _IX, _IY, _IZ, _K1, _K2, _K3, _K4, _K5, _K6 = range(11)
+#: The packed vehicle (``VehicleParams.pack()``), by field name.
+VEHICLE = Layout.of(VehicleParams)
+_V = VEHICLE.at
+_S = STATE.at
 
 
 @njit
-def drift(x, veh, f):
+def drift_terms(x, veh):
     """Input-free part of each channel's acceleration, ``f`` in ``q'' = f + b U + D``.
 
     Parameters
@@ -28,20 +31,29 @@ def drift(x, veh, f):
     x : ndarray, shape (12,)
         Plant state.
     veh : ndarray, shape (11,)
-        ``VehicleParams.pack()``.
-    f : ndarray, shape (6,)
-        Output: drag (and gravity on z) for x, y, z in m/s^2; gyroscopic and drag terms for roll,
+        ``VehicleParams.pack()`` (:data:`VEHICLE`).
+
+    Returns
+    -------
+    tuple of 6 float
+        Drag (and gravity on z) for x, y, z in m/s^2; gyroscopic and drag terms for roll,
         pitch, yaw in rad/s^2.
     """
-    m = veh[_M]
-    f[0] = -veh[_K1] / m * x[6]
-    f[1] = -veh[_K2] / m * x[7]
-    f[2] = -veh[_K3] / m * x[8] - veh[_G]
-    ix, iy, iz = veh[_IX], veh[_IY], veh[_IZ]
-    p, q, r = x[9], x[10], x[11]
-    f[3] = (iy - iz) / ix * q * r - veh[_K4] / ix * p
-    f[4] = (iz - ix) / iy * p * r - veh[_K5] / iy * q
-    f[5] = (ix - iy) / iz * p * q - veh[_K6] / iz * r
+    m = veh[_V.mass]
+    ix, iy, iz = veh[_V.Ix], veh[_V.Iy], veh[_V.Iz]
+    p, q, r = x[_S.roll_rate], x[_S.pitch_rate], x[_S.yaw_rate]
+    return (-veh[_V.K1] / m * x[_S.vx],
+            -veh[_V.K2] / m * x[_S.vy],
+            -veh[_V.K3] / m * x[_S.vz] - veh[_V.g],
+            (iy - iz) / ix * q * r - veh[_V.K4] / ix * p,
+            (iz - ix) / iy * p * r - veh[_V.K5] / iy * q,
+            (ix - iy) / iz * p * q - veh[_V.K6] / iz * r)
+
+
+@njit
+def drift(x, veh, f):
+    """:func:`drift_terms` written into ``f`` (shape (6,))."""
+    f[0], f[1], f[2], f[3], f[4], f[5] = drift_terms(x, veh)   # constant indices: no tuple loop
 
 
 @njit
@@ -61,19 +73,20 @@ def plant_rhs(x, u, d, veh, out):
     out : ndarray, shape (12,)
         Output: the derivative.
     """
-    drift(x, veh, out[6:])
-    cph, sph = np.cos(x[3]), np.sin(x[3])
-    cth, sth = np.cos(x[4]), np.sin(x[4])
-    cps, sps = np.cos(x[5]), np.sin(x[5])
-    a = u[0] / veh[_M]
-    out[6] += a * (cph * sth * cps + sph * sps) + d[0]
-    out[7] += a * (cph * sth * sps - sph * cps) + d[1]
-    out[8] += a * cph * cth + d[2]
-    out[9] += u[1] / veh[_IX] + d[3]
-    out[10] += u[2] / veh[_IY] + d[4]
-    out[11] += u[3] / veh[_IZ] + d[5]
-    for i in range(6):
-        out[i] = x[i + 6]
+    (out[_S.vx], out[_S.vy], out[_S.vz], out[_S.roll_rate], out[_S.pitch_rate],
+     out[_S.yaw_rate]) = drift_terms(x, veh)
+    cph, sph = np.cos(x[_S.roll]), np.sin(x[_S.roll])
+    cth, sth = np.cos(x[_S.pitch]), np.sin(x[_S.pitch])
+    cps, sps = np.cos(x[_S.yaw]), np.sin(x[_S.yaw])
+    a = u[0] / veh[_V.mass]
+    out[_S.vx] += a * (cph * sth * cps + sph * sps) + d[0]
+    out[_S.vy] += a * (cph * sth * sps - sph * cps) + d[1]
+    out[_S.vz] += a * cph * cth + d[2]
+    out[_S.roll_rate] += u[1] / veh[_V.Ix] + d[3]
+    out[_S.pitch_rate] += u[2] / veh[_V.Iy] + d[4]
+    out[_S.yaw_rate] += u[3] / veh[_V.Iz] + d[5]
+    for i in range(N_CHANNELS):
+        out[_S.x + i] = x[_S.vx + i]
 
 
 @cached_njit()
@@ -115,3 +128,18 @@ def rhs(x, u, d=None, vehicle=PAPER_VEHICLE):
     _rhs_batch(np.ascontiguousarray(x), u, d, veh, out)
     return out
 
+
+
+def channel_drag(channel, vehicle):
+    """Linear drag coefficient ``a`` of a channel, ``q'' = -a q' + ...`` (1/s).
+
+    Parameters
+    ----------
+    channel : str
+        One of :data:`~ftcanalysis.model.state.CHANNELS`.
+    vehicle : VehicleParams
+    """
+    m = vehicle.mass
+    return {"x": vehicle.K1 / m, "y": vehicle.K2 / m, "z": vehicle.K3 / m,
+            "roll": vehicle.K4 / vehicle.Ix, "pitch": vehicle.K5 / vehicle.Iy,
+            "yaw": vehicle.K6 / vehicle.Iz}[channel]

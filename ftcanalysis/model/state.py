@@ -3,8 +3,10 @@
 Everything else indexes states by these names, never by bare numbers.
 """
 
+from ..layout import Layout
+
 __all__ = [
-    "STATE_NAMES", "N_STATES", "STATE_INDEX",
+    "STATE", "STATE_NAMES", "N_STATES", "STATE_INDEX",
     "INPUT_NAMES", "N_INPUTS", "CHANNELS", "N_CHANNELS", "CHANNEL_INDEX",
     "X", "Y", "Z", "ROLL", "PITCH", "YAW",
     "VX", "VY", "VZ", "ROLL_RATE", "PITCH_RATE", "YAW_RATE",
@@ -15,6 +17,8 @@ STATE_NAMES = (
     "x", "y", "z", "roll", "pitch", "yaw",
     "vx", "vy", "vz", "roll_rate", "pitch_rate", "yaw_rate",
 )
+#: The state layout: ``STATE.at.roll`` is the index of roll.
+STATE = Layout(STATE_NAMES)
 N_STATES = len(STATE_NAMES)
 STATE_INDEX = {name: i for i, name in enumerate(STATE_NAMES)}
 

@@ -12,7 +12,7 @@ import numpy as np
 from ..analysis.cached import check, linear_numbers
 from ..analysis.linear import linear_analysis
 from ..controllers import CONTROLLERS
-from ..simulate import compare
+from ..simulator import compare
 
 __all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "BODE_CHANNELS"]
 

@@ -1,0 +1,155 @@
+"""Named layouts of the flat float64 vectors handed to compiled code (layer L0).
+
+A :class:`Layout` is declared once, from a list of names or from a parameter dataclass, and
+everything else follows from it: the index of a name (``layout["mass"]``), the constants that
+compiled code indexes with (``layout.at.mass``, a named tuple numba reads as compile-time
+constants), the packing of a dataclass instance into a vector, and the column names of traces and
+tables. No vector of the toolkit is indexed by a bare number outside the module that declares its
+layout.
+"""
+
+import dataclasses
+import typing
+from collections import namedtuple
+
+import numpy as np
+
+__all__ = ["Layout"]
+
+
+class Layout:
+    """An ordered set of names, each the index of one float64 slot of a vector.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Slot names, unique; each must be a Python identifier so that compiled code can use
+        ``layout.at.<name>``.
+
+    Attributes
+    ----------
+    names : tuple of str
+    size : int
+    at : namedtuple
+        ``at.<name>`` is the index of ``name`` (use it inside ``@njit`` functions).
+    """
+
+    def __init__(self, names):
+        names = tuple(names)
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise ValueError(f"layout names must be unique (repeated: {', '.join(dup)})")
+        bad = [n for n in names if not n.isidentifier()]
+        if bad:
+            raise ValueError(f"layout names must be identifiers (got {', '.join(map(repr, bad))})")
+        self.names = names
+        self.size = len(names)
+        self._index = {n: i for i, n in enumerate(names)}
+        self.at = namedtuple("At", names)(*range(len(names))) if names else ()
+        self._fields = None     # (attribute path, converter) per slot, for layouts of dataclasses
+
+    def __len__(self):
+        return self.size
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __contains__(self, name):
+        return name in self._index
+
+    def __getitem__(self, name):
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"{name!r} is not in the layout ({', '.join(self.names)})") from None
+
+    def __add__(self, other):
+        out = Layout(self.names + tuple(other.names))
+        if self._fields is not None and other._fields is not None:
+            out._fields = self._fields + other._fields
+        return out
+
+    def __eq__(self, other):
+        return isinstance(other, Layout) and self.names == other.names
+
+    def __hash__(self):
+        return hash(self.names)
+
+    def __repr__(self):
+        return f"Layout({list(self.names)!r})"
+
+    def block(self, prefix):
+        """Indices of the names that start with ``prefix`` (in order), as a tuple of ints."""
+        return tuple(i for i, n in enumerate(self.names) if n.startswith(prefix))
+
+    @classmethod
+    def of(cls, datacls, prefix=""):
+        """Layout of a (nested) parameter dataclass, flattened in declaration order.
+
+        Nested dataclasses give ``<field>_<subfield>`` names; tuples of ``length`` N give
+        ``<field>_1 .. <field>_N``; booleans pack as 0 / 1 and strings with ``choices`` as the
+        index of the choice.
+        """
+        names, fields = [], []
+        for path, name, convert in _flatten(datacls, ()):
+            names.append(prefix + name)
+            fields.append((path, convert))
+        out = cls(names)
+        out._fields = tuple(fields)
+        return out
+
+    def pack(self, *instances):
+        """Vector (float64) of dataclass instances, in this layout (from :meth:`of` and ``+``).
+
+        Pass one instance per dataclass the layout was built from, in the same order.
+        """
+        if self._fields is None:
+            raise TypeError("pack needs a layout built with Layout.of")
+        out = np.empty(self.size)
+        values = _values_of(instances)
+        if len(values) != self.size:
+            raise ValueError(f"expected values for {self.size} slots, got {len(values)}")
+        for i, ((_, convert), value) in enumerate(zip(self._fields, values)):
+            out[i] = convert(value)
+        return out
+
+
+def _values_of(instances):
+    return [v for obj in instances for v in _leaf_values(obj)]
+
+
+def _leaf_values(obj):
+    if dataclasses.is_dataclass(obj):
+        return [v for f in dataclasses.fields(obj) for v in _leaf_values(getattr(obj, f.name))]
+    if isinstance(obj, tuple):
+        return list(obj)
+    return [obj]
+
+
+def _converter(tp, meta):
+    if tp is bool:
+        return float
+    if tp is str:
+        choices = meta.get("choices")
+        if not choices:
+            raise TypeError("a string parameter needs choices to be packed")
+        return lambda v, c=tuple(choices): float(c.index(v))
+    return float
+
+
+def _flatten(datacls, path):
+    hints = typing.get_type_hints(datacls)
+    for f in dataclasses.fields(datacls):
+        tp = hints[f.name]
+        name = "_".join(str(p) for p in path + (f.name,))
+        if dataclasses.is_dataclass(tp):
+            yield from _flatten(tp, path + (f.name,))
+        elif typing.get_origin(tp) is tuple:
+            elem = typing.get_args(tp)[0]
+            length = f.metadata.get("length")
+            if length is None:
+                raise TypeError(f"{datacls.__name__}.{f.name}: a packed tuple needs a length")
+            for i in range(length):
+                yield path + (f.name, i), f"{name}_{i + 1}", _converter(elem, f.metadata)
+        else:
+            yield path + (f.name,), name, _converter(tp, f.metadata)

@@ -1,0 +1,290 @@
+"""Fixed-step batch simulator of the full nonlinear faulty system (layer L4).
+
+Every run of a batch is one lane of a compiled kernel: classic RK4 on the plant at ``dt`` with
+the commands held over the step (zero-order hold), the controller advanced at its own rate
+(``control.rate``, every step by default) on the measured state, the disturbances evaluated at
+the RK4 stage times. The runs are grouped by composition (:mod:`ftcanalysis.kernel`: one
+compiled kernel per controller and measurement stage); the Python side has no loop over time or
+runs, and each kernel spreads its runs over the cores.
+
+A run stops early, with a status and a time, when its state is not finite, its roll or pitch
+passes the tilt limit, or its position is farther from the reference than the bound
+(``[divergence]`` of the scenario); the other runs go on. Metrics are streamed (memory does not
+grow with duration); traces are recorded only when asked for.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._output import write_atomic
+from .controllers import get_controller
+from .disturbances import N_TERM_FIELDS, evaluate, terms
+from .faults import apply_fault
+from .kernel import STATUS, TRACE_BASE, Composition, build_kernel
+from .metrics import N_ACC, finalize, nested
+from .model.dynamics import plant_rhs
+from .model.state import N_STATES
+from .scenarios import Scenario
+from .trajectory import N_REF, reference
+
+__all__ = ["simulate", "compare", "SimResult", "STATUS", "TRACE_NAMES", "closed_loop_step",
+           "trace_names"]
+
+#: Trace columns every run has (``traces.csv``); a batch adds the other outputs of its
+#: controllers (:func:`trace_names`).
+TRACE_NAMES = TRACE_BASE
+
+#: Traces are recorded by default for batches up to this size.
+AUTO_TRACE_RUNS = 16
+
+
+def trace_names(controllers):
+    """Trace columns of a batch of the named controllers: :data:`TRACE_NAMES`, then every
+    other output of the controllers, in order of first appearance."""
+    names = list(TRACE_NAMES)
+    seen = set(names)
+    for c in dict.fromkeys(controllers):
+        for n in get_controller(c).outputs:
+            if n not in seen:
+                seen.add(n)
+                names.append(n)
+    return tuple(names)
+
+
+@dataclass
+class SimResult:
+    """Result of a batch: per-run status, end time, metrics and (optionally) traces.
+
+    Attributes
+    ----------
+    scenarios : list of Scenario
+    controllers : list of str
+        Controller of each run.
+    status : ndarray of str, shape (n,)
+        ``"ok"`` or the divergence reason (:data:`STATUS`).
+    t_end : ndarray, shape (n,)
+        Time at which each run ended (s); the duration unless it diverged.
+    metrics : dict of str to ndarray, shape (n,)
+        Flat metrics (:data:`ftcanalysis.metrics.METRIC_NAMES`); NaN where one does not apply.
+    traces : ndarray, shape (n, rows, len(trace_names)) or None
+        Recorded samples; rows past ``trace_rows[i]`` are NaN.
+    trace_rows : ndarray of int, shape (n,)
+    trace_names : tuple of str
+        Columns of ``traces`` (:func:`trace_names` of the batch's controllers).
+    """
+
+    scenarios: list
+    controllers: list
+    status: np.ndarray
+    t_end: np.ndarray
+    metrics: dict
+    traces: np.ndarray | None
+    trace_rows: np.ndarray
+    trace_names: tuple = TRACE_NAMES
+
+    def __len__(self):
+        return len(self.scenarios)
+
+    @property
+    def ok(self):
+        """Boolean mask of the runs that did not diverge."""
+        return self.status == "ok"
+
+    def trace(self, i=0):
+        """Traces of run ``i`` as a dict of column name to 1-D array (recorded rows only)."""
+        if self.traces is None:
+            raise ValueError("this result has no traces: simulate with traces=True")
+        data = self.traces[i, :self.trace_rows[i]]
+        return {name: data[:, j] for j, name in enumerate(self.trace_names)}
+
+    def run_json(self, i=0):
+        """JSON-ready dict of run ``i``: scenario, controller, status, t_end, metrics."""
+        return {
+            "scenario": self.scenarios[i].name,
+            "controller": self.controllers[i],
+            "status": str(self.status[i]),
+            "t_end": float(self.t_end[i]),
+            "metrics": nested(self.metrics, i),
+        }
+
+    def to_csv(self, path, i=0):
+        """Write run ``i``'s traces to ``path`` atomically (empty cells where a value is NaN)."""
+        data = self.trace(i)
+        lines = [",".join(self.trace_names)]
+        columns = [data[name] for name in self.trace_names]
+        for row in zip(*columns):
+            lines.append(",".join("" if not np.isfinite(v) else repr(float(v)) for v in row))
+        write_atomic(path, "\n".join(lines) + "\n")
+
+
+def _pack(scenarios, cls):
+    """Kernel arrays of runs that share the controller class ``cls``."""
+    n = len(scenarios)
+    tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
+    n_terms = max(1, max(len(t) for t in tables))
+    table = np.zeros((n, n_terms, N_TERM_FIELDS))
+    table[:, :, 4] = np.inf   # padding rows never start
+    for r, t in enumerate(tables):
+        table[r, :len(t)] = t
+    return dict(
+        x0=np.zeros((n, N_STATES)),
+        veh=np.array([s.vehicle.pack() for s in scenarios]),
+        fp=np.array([s.faults.pack(s.vehicle) for s in scenarios]),
+        tp=np.array([s.trajectory.pack() for s in scenarios]),
+        p=np.array([cls.pack(s) for s in scenarios]).reshape(n, cls.layout().size),
+        table=table,
+        lim=np.array([[s.divergence.tilt, s.divergence.position_error] for s in scenarios]),
+        dt=np.array([s.dt for s in scenarios]),
+        n_steps=np.array([s.n_steps for s in scenarios], dtype=np.int64),
+        control_every=np.array([s.control_every for s in scenarios], dtype=np.int64),
+        transient=np.array([s.transient for s in scenarios]),
+    )
+
+
+def _run_threads(kernel, m, per_run, shared, outputs):
+    """Call ``kernel`` on contiguous slices of the ``m`` runs, one thread per numba thread.
+
+    The kernels release the GIL; the slices are views, so the kernels write ``outputs`` in place.
+    """
+    import numba
+
+    threads = max(1, min(numba.get_num_threads(), m))
+    bounds = np.linspace(0, m, threads + 1).astype(int)
+
+    def call(a, b):
+        kernel(*(v[a:b] for v in per_run), *shared, *(v[a:b] for v in outputs))
+
+    if threads == 1:
+        call(0, m)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for f in [pool.submit(call, a, b) for a, b in zip(bounds[:-1], bounds[1:])]:
+            f.result()
+
+
+def simulate(scenarios, controller, traces=None, trace_every=10):
+    """Simulate a batch of scenarios, each with a controller.
+
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+        The runs (n). They may differ in every value, durations and time steps included.
+    controller : str or sequence of str
+        A registered controller name (:func:`ftcanalysis.controllers.controller_names`) for all
+        runs, or one per run.
+    traces : bool, optional
+        Record traces; by default only for batches of at most ``AUTO_TRACE_RUNS`` runs.
+    trace_every : int
+        Record every ``trace_every``-th integration step (1 records them all).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    ConfigError
+        For an unknown controller name (with the closest registered one).
+    """
+    scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    n = len(scenarios)
+    controllers = [controller] * n if isinstance(controller, str) else list(controller)
+    if len(controllers) != n:
+        raise ValueError(f"got {len(controllers)} controllers for {n} scenarios")
+    for name in dict.fromkeys(controllers):
+        get_controller(name)
+    if int(trace_every) < 1:
+        raise ValueError("trace_every must be >= 1")
+    trace_every = int(trace_every)
+    if traces is None:
+        traces = n <= AUTO_TRACE_RUNS
+    names = trace_names(controllers)
+    column = {c: j for j, c in enumerate(names)}
+    n_steps = np.array([s.n_steps for s in scenarios], dtype=np.int64)
+    n_rows = int(n_steps.max()) // trace_every + 1 if traces and n else 0
+    trace = np.full((n, n_rows, len(names)), np.nan)
+    acc = np.zeros((n, N_ACC))
+    status = np.zeros(n, dtype=np.int64)
+    t_end = np.zeros(n)
+    rows = np.zeros(n, dtype=np.int64)
+    groups = {}
+    for i, c in enumerate(controllers):
+        groups.setdefault(c, []).append(i)
+    for name, idx in groups.items():
+        cls = get_controller(name)
+        kernel = build_kernel(Composition(name))
+        p = _pack([scenarios[i] for i in idx], cls)
+        m = len(idx)
+        out_cols = np.array([column[o] for o in cls.outputs], dtype=np.int64)
+        g_trace = np.full((m, n_rows, len(names)), np.nan)
+        g_acc, g_status = np.zeros((m, N_ACC)), np.zeros(m, dtype=np.int64)
+        g_t_end, g_rows = np.zeros(m), np.zeros(m, dtype=np.int64)
+        per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
+                   p["n_steps"], p["control_every"], p["transient"]]
+        outputs = [g_acc, g_trace, g_status, g_t_end, g_rows]
+        _run_threads(kernel, m, per_run, (trace_every, out_cols), outputs)
+        acc[idx], status[idx], t_end[idx], rows[idx] = g_acc, g_status, g_t_end, g_rows
+        if n_rows:
+            trace[idx] = g_trace
+    dt = np.array([s.dt for s in scenarios])
+    step_like = np.array([s.trajectory.kind == "hover" for s in scenarios], dtype=bool)
+    return SimResult(
+        scenarios=scenarios,
+        controllers=controllers,
+        status=np.array([STATUS[c] for c in status], dtype=object),
+        t_end=t_end,
+        metrics=finalize(acc, dt, step_like),
+        traces=trace if traces else None,
+        trace_rows=rows,
+        trace_names=names,
+    )
+
+
+def compare(scenario, controllers=None, **options):
+    """One scenario under several controllers (default: every registered one), as one batch.
+
+    Returns
+    -------
+    SimResult
+        Run ``i`` is ``controllers[i]``.
+    """
+    from .controllers import controller_names
+
+    controllers = controller_names() if controllers is None else list(controllers)
+    return simulate([scenario] * len(controllers), controllers, **options)
+
+
+def closed_loop_step(scenario, controller):
+    """Python-level pieces of the sampled-data closed loop of one run, for reference solvers.
+
+    Returns ``(control, plant, cs0)``: ``control(t, x, cs) -> (U, u)`` computes the commands at a
+    control instant and advances the controller state ``cs`` (start from a copy of ``cs0``, the
+    zero state of the controller's layout) by the control period; ``plant(t, x, u) -> x'`` is the
+    plant's right-hand side with the scenario's disturbances. Used by tests and benchmarks to
+    integrate the same loop with ``scipy.integrate.solve_ivp`` or python-control.
+    """
+    cls = get_controller(controller)
+    p = _pack([scenario], cls)
+    veh, fp, tp, gains, table = p["veh"][0], p["fp"][0], p["tp"][0], p["p"][0], p["table"][0]
+    dt = float(p["dt"][0]) * int(p["control_every"][0])
+    out, ref, d = np.full(cls.outputs.size, np.nan), np.empty(N_REF), np.empty(6)
+    u_index = [cls.outputs[f"U{i}"] for i in range(1, 5)]
+
+    def control(t, x, cs):
+        reference(t, tp, ref)
+        cls.step(t, np.ascontiguousarray(x, dtype=np.float64), ref, cs, gains, veh, dt, out)
+        U = out[u_index].copy()
+        u = np.empty(4)
+        apply_fault(t, U, fp, u)
+        return U, u
+
+    def plant(t, x, u):
+        evaluate(t, table, d)
+        xdot = np.empty(N_STATES)
+        plant_rhs(np.ascontiguousarray(x, dtype=np.float64), u, d, veh, xdot)
+        return xdot
+
+    return control, plant, np.zeros(cls.state.size)
