@@ -17,12 +17,15 @@ from ._cache import cache_dir
 
 __all__ = ["njit", "cached_njit"]
 
-def njit(func=None, **options):
+def njit(func=None, internal=False, **options):
     """Compiled helper (not cached on its own; compiled into the kernels that call it).
 
-    Use as ``@njit`` or ``@njit(inline="always")`` (numba's options, with the toolkit's
-    ``nogil`` and NumPy error model).
+    Use as ``@njit``, ``@njit(internal=True)`` for a helper that only compiled code calls (no
+    CPython wrapper is generated for it: about 60 ms less compilation each) or with numba's
+    options (``@njit(inline="always")``); the toolkit's ``nogil`` and NumPy error model apply.
     """
+    if internal:
+        options["no_cpython_wrapper"] = True
     decorate = numba.njit(cache=False, nogil=True, error_model="numpy", **options)
     return decorate if func is None else decorate(func)
 

@@ -36,6 +36,12 @@ def _add_common(p):
     p.add_argument("--strict", action="store_true", help="exit with code 1 if a run diverges")
 
 
+def _add_plugin(p):
+    p.add_argument("--plugin", dest="plugins", action="append", default=[], metavar="PATH.py",
+                   help="load controllers from a Python file that registers them "
+                        "(repeatable)")
+
+
 def _add_analysis(p):
     p.add_argument("--scenario", default="paper-nominal",
                    help="built-in name or scenario TOML file (default paper-nominal)")
@@ -56,6 +62,9 @@ def _parser():
     _add_set(p, help="override a key in every scenario")
     p.add_argument("--force", action="store_true",
                    help="write into --out even if it holds files other than a previous report")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated controller names (default: every registered one)")
+    _add_plugin(p)
 
     p = sub.add_parser("sweep", help="batch comparison over a fault grid or Monte-Carlo seeds")
     p.add_argument("file", metavar="FILE.toml", help="sweep file")
@@ -72,22 +81,26 @@ def _parser():
     p.add_argument("--format", choices=("table", "csv", "json"), default="table",
                    help="what to print at the end: the summary table, every row as CSV, or "
                         "the summary as JSON")
+    _add_plugin(p)
 
     p = sub.add_parser("simulate", help="one scenario, one controller")
     p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
-    p.add_argument("--controller", required=True, help="pid | smc | ndo-smc")
+    p.add_argument("--controller", required=True,
+                   help="a registered controller: pid | smc | ndo-smc | a --plugin's")
     p.add_argument("--out", metavar="DIR", help="write DIR/traces.csv and DIR/metrics.json")
     p.add_argument("--trace-every", type=int, default=10, metavar="N",
                    help="with --out, record every N-th control step (default 10)")
     p.add_argument("--force", action="store_true",
                    help="write into --out even if it holds other files")
     _add_common(p)
+    _add_plugin(p)
 
     p = sub.add_parser("compare", help="one scenario, several controllers")
     p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
-    p.add_argument("--controllers", default="pid,smc,ndo-smc",
-                   help="comma-separated controller names (default pid,smc,ndo-smc)")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated controller names (default: every registered one)")
     _add_common(p)
+    _add_plugin(p)
 
     p = sub.add_parser("check", help="symbolic conditions and observer checks for a scenario")
     _add_analysis(p)
@@ -97,6 +110,14 @@ def _parser():
 
     p = sub.add_parser("linear", help="python-control analysis of the loops and observers")
     _add_analysis(p)
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated controller names (default: every registered one)")
+    _add_plugin(p)
+
+    p = sub.add_parser("controllers", help="list the registered controllers")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON list of {name, description}")
+    _add_plugin(p)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -110,23 +131,34 @@ def _fail(problems):
     return 2
 
 
-def _controllers(text):
-    from .controllers import CONTROLLERS
-    from .scenarios import ConfigError
+def _controllers(text, flag="--controllers"):
+    """Registered controller names from a comma-separated option (None: every one)."""
+    from ._config import ConfigError
+    from .controllers import controller_names, get_controller
 
+    if text is None:
+        return controller_names()
     names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in CONTROLLERS]
-    if not names or bad:
-        import difflib
-
-        problems = []
-        for c in bad or [text]:
-            close = difflib.get_close_matches(c, list(CONTROLLERS), n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            problems.append(f"--controllers: {c}: unknown controller (choose from "
-                            f"{', '.join(CONTROLLERS)}){hint}")
+    if not names:
+        raise ConfigError([f"{flag}: must name at least one controller (choose from "
+                           f"{', '.join(controller_names())})"])
+    problems = []
+    for c in names:
+        try:
+            get_controller(c, flag)
+        except ConfigError as exc:
+            problems += exc.problems
+    if len(set(names)) != len(names):
+        problems.append(f"{flag}: names a controller twice")
+    if problems:
         raise ConfigError(problems)
     return names
+
+
+def _load_plugins(args):
+    from .controllers import load_plugins
+
+    load_plugins(getattr(args, "plugins", ()))
 
 
 def _fmt(v, digits=4):
@@ -191,14 +223,27 @@ def _cmd_scenarios(args):
     return 0
 
 
+def _cmd_controllers(args):
+    from .controllers import CONTROLLERS, controller_names
+
+    rows = [{"name": n, "description": CONTROLLERS[n].description} for n in controller_names()]
+    if args.json:
+        print(dumps(rows), end="")
+    else:
+        width = max(len(r["name"]) for r in rows)
+        for r in rows:
+            print(f"{r['name'].ljust(width)}  {r['description']}")
+    return 0
+
+
 def _cmd_simulate(args):
     from ._output import write_json
-    from .controllers import CONTROLLERS
     from .scenarios import ConfigError, load_scenario
     from .simulator import simulate
 
-    if args.controller not in CONTROLLERS:
-        _controllers(args.controller)
+    from .controllers import get_controller
+
+    get_controller(args.controller, "--controller")
     if args.trace_every < 1:
         raise ConfigError([f"--trace-every: must be >= 1 (got {args.trace_every})"])
     scenario = load_scenario(args.scenario, args.overrides)
@@ -273,7 +318,7 @@ def _cmd_linear(args):
     from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
-    doc = linear_numbers(scenario)
+    doc = linear_numbers(scenario, controllers=_controllers(args.controllers))
     if args.json:
         print(dumps(doc), end="")
         return 0
@@ -282,6 +327,9 @@ def _cmd_linear(args):
     rows = []
     for ch, by_ctrl in doc["loops"].items():
         for name, m in by_ctrl.items():
+            if not m["linear_model"]:
+                rows.append([ch, name, m["note"]] + ["-"] * 10)
+                continue
             pred = ", ".join(f"{v:.3g}@{w}" for w, v in m["predicted_error_amplitude"].items())
             rows.append([ch, name, _fmt(m["gain_margin"], 3), _fmt(m["gain_margin_lower"], 3),
                          _fmt(m["phase_margin_deg"], 3), _fmt(m["crossover_rad_s"], 3),
@@ -322,6 +370,7 @@ def _cmd_report(args):
             problems += exc.problems
     if problems:
         raise ConfigError(problems)
+    controllers = _controllers(args.controllers)
     out = args.out or os.path.join("reports", "paper")
     check_out_dir(out, REPORT_FILES, args.force)
 
@@ -329,7 +378,7 @@ def _cmd_report(args):
         print(f"ftc report: {message}", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    study = run_study(scenarios, progress=say)
+    study = run_study(scenarios, progress=say, controllers=controllers)
     try:
         written = render_report(study, out, progress=say)
     except OSError as exc:
@@ -396,8 +445,8 @@ def _cmd_sweep(args):
 
 
 _COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate,
-             "compare": _cmd_compare, "check": _cmd_check,
-             "linear": _cmd_linear, "scenarios": _cmd_scenarios}
+             "compare": _cmd_compare, "check": _cmd_check, "linear": _cmd_linear,
+             "scenarios": _cmd_scenarios, "controllers": _cmd_controllers}
 
 
 def _interrupt(signum, frame):
@@ -424,6 +473,7 @@ def main(argv=None):
     except ValueError:          # not the main thread (embedded use): leave it alone
         previous = None
     try:
+        _load_plugins(args)
         return _COMMANDS[args.command](args)
     except ConfigError as exc:
         return _fail(exc.problems)

@@ -39,8 +39,8 @@ from .model.dynamics import plant_rhs
 from .model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from .trajectory import N_REF
 
-__all__ = ["Composition", "build_kernel", "diverged", "rk4", "STATUS", "TRACE_BASE",
-           "MEASUREMENTS"]
+__all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "rk4", "STATUS",
+           "TRACE_BASE", "MEASUREMENTS"]
 
 #: Run status by code; anything but "ok" is a divergence reason.
 STATUS = ("ok", "non-finite", "tilt-limit", "position-error")
@@ -53,11 +53,11 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "1"
+_TEMPLATE_VERSION = "2"
 _S = STATE.at
 
 
-@njit
+@njit(internal=True)
 def diverged(x, ref, tilt, bound):
     """Status code (:data:`STATUS`) of a state against its reference and the limits."""
     for i in range(N_STATES):
@@ -71,7 +71,7 @@ def diverged(x, ref, tilt, bound):
     return 0
 
 
-@njit
+@njit(internal=True)
 def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d):
     """One RK4 step of the plant with ``u`` held.
 
@@ -116,7 +116,7 @@ from ftcanalysis.disturbances import evaluate
 from ftcanalysis.faults import apply_fault
 from ftcanalysis.kernel import diverged, rk4
 from ftcanalysis.metrics import accumulate
-from ftcanalysis.model.dynamics import drift_terms, plant_rhs
+from ftcanalysis.model.dynamics import drift, plant_rhs
 from ftcanalysis.trajectory import reference
 
 control_step = get_controller({controller!r}).step
@@ -125,82 +125,85 @@ N_CSTATE = {n_cstate}
 N_OUT = {n_out}
 
 
-@njit
-def run_one(x, veh, fp, tp, p, table, lim, dt, n_steps, control_every, transient, every,
-            out_cols, acc, trace):
-    cs = np.zeros(N_CSTATE)
-    out = np.full(N_OUT, np.nan)
+@cached_njit()
+def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
+              n_steps_runs, control_every_runs, transient_runs, every, out_cols, acc_runs,
+              trace_runs, status, t_end, rows_written):
+    cs = np.empty(N_CSTATE)
+    out = np.empty(N_OUT)
     ref = np.empty({n_ref})
     U = np.empty(4)
     u = np.empty(4)
-    u_prev = np.zeros(4)
+    u_prev = np.empty(4)
     d = np.empty(6)
     err = np.empty(6)
     k1, k2, k3, k4, xt = (np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES),
                           np.empty(N_STATES), np.empty(N_STATES))
-{generic_alloc}    tracing = trace.shape[0] > 0
-    rows = 0
-    dt_control = dt * control_every
-    evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
-    for k in range(n_steps + 1):
-        t = k * dt
-        reference(t, tp, ref)
-        status = diverged(x, ref, lim[0], lim[1])
-        if status != 0:
-            return status, t, rows
-        last = k == n_steps   # the final instant is traced, not counted in the metrics
-        if k % control_every == 0:
-            y = x             # measurement stage: {measurement}
-            control_step(t, y, ref, cs, p, veh, dt_control, out)
-{copy_u}        apply_fault(t, U, fp, u)
-        if not last:
-            for i in range(3):
-                err[i] = ref[i] - x[i]
-{errors}            accumulate(acc, t, dt, err, U, u_prev, t >= transient, k == 0)
-            for i in range(4):
-                u_prev[i] = U[i]
-        elif not tracing:
-            break
-        plant_rhs(x, u, d, veh, k1)
-        if tracing and k % every == 0 and rows < trace.shape[0]:
-            row = trace[rows]
-            row[{c_t}] = t
-            for i in range(N_STATES):
-                row[{c_state} + i] = x[i]
-            for i in range(3):
-                row[{c_ref} + i] = ref[i]
-            for i in range(4):
-                row[{c_u} + i] = u[i]
-            for j in range(N_OUT):
-                row[out_cols[j]] = out[j]
-{lumped}            for i in range(6):
-                row[{c_dext} + i] = d[i]
-            rows += 1
-        if not last:
-            rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)
-    return 0, n_steps * dt, rows
-
-
-@cached_njit()
-def run_batch(x0, veh, fp, tp, p, table, lim, dt, n_steps, control_every, transient, every,
-              out_cols, acc, trace, status, t_end, rows):
-    for r in range(x0.shape[0]):
+{generic_alloc}    for r in range(x0.shape[0]):
         x = x0[r].copy()
-        status[r], t_end[r], rows[r] = run_one(x, veh[r], fp[r], tp[r], p[r], table[r], lim[r],
-                                               dt[r], n_steps[r], control_every[r],
-                                               transient[r], every, out_cols, acc[r], trace[r])
+        veh, fp, tp, p = veh_runs[r], fp_runs[r], tp_runs[r], p_runs[r]
+        table, lim, acc, trace = table_runs[r], lim_runs[r], acc_runs[r], trace_runs[r]
+        dt, n_steps, control_every = dt_runs[r], n_steps_runs[r], control_every_runs[r]
+        transient = transient_runs[r]
+        cs[:] = 0.0
+        out[:] = np.nan
+        u_prev[:] = 0.0
+        tracing = trace.shape[0] > 0
+        rows = 0
+        code = 0
+        t_stop = n_steps * dt
+        dt_control = dt * control_every
+        evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
+        for k in range(n_steps + 1):
+            t = k * dt
+            reference(t, tp, ref)
+            code = diverged(x, ref, lim[0], lim[1])
+            if code != 0:
+                t_stop = t
+                break
+            last = k == n_steps   # the final instant is traced, not counted in the metrics
+            if k % control_every == 0:
+                y = x             # measurement stage: {measurement}
+                control_step(t, y, ref, cs, p, veh, dt_control, out)
+{copy_u}            apply_fault(t, U, fp, u)
+            if not last:
+                for i in range(3):
+                    err[i] = ref[i] - x[i]
+{errors}                accumulate(acc, t, dt, err, U, u_prev, t >= transient, k == 0)
+                for i in range(4):
+                    u_prev[i] = U[i]
+            elif not tracing:
+                break
+            plant_rhs(x, u, d, veh, k1)
+            if tracing and k % every == 0 and rows < trace.shape[0]:
+                row = trace[rows]
+                row[{c_t}] = t
+                for i in range(N_STATES):
+                    row[{c_state} + i] = x[i]
+                for i in range(3):
+                    row[{c_ref} + i] = ref[i]
+                for i in range(4):
+                    row[{c_u} + i] = u[i]
+                for j in range(N_OUT):
+                    row[out_cols[j]] = out[j]
+{lumped}                for i in range(6):
+                    row[{c_dext} + i] = d[i]
+                rows += 1
+            if not last:
+                rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)
+        status[r], t_end[r], rows_written[r] = code, t_stop, rows
 '''
 
-_LUMPED_VIRTUAL = '''            f = drift_terms(x, veh)
-            for i in range(6):
-                # true lumped disturbance q'' - f - b U against the law's virtual control
-                row[{c_d} + i] = k1[6 + i] - f[i] - out[{o_bu} + i]
+_LUMPED_VIRTUAL = '''                drift(x, veh, f)
+                for i in range(6):
+                    # true lumped disturbance q'' - f - b U against the law's virtual control
+                    row[{c_d} + i] = k1[6 + i] - f[i] - out[{o_bu} + i]
 '''
-_LUMPED_GENERIC = '''            # true lumped disturbance: q'' with the applied inputs and the disturbances minus q''
-            # with the commanded inputs and none
-            plant_rhs(x, U, zero6, veh, kc)
-            for i in range(6):
-                row[{c_d} + i] = k1[6 + i] - kc[6 + i]
+_LUMPED_GENERIC = '''                # true lumped disturbance: q'' with the applied inputs and the disturbances
+                # minus q'' with the commanded inputs and none
+                plant_rhs(x, U, zero6, veh, kc)
+                for i in range(6):
+                    row[{c_d} + i] = k1[6 + i] - kc[6 + i]
 '''
 
 
@@ -212,14 +215,15 @@ def _source(comp):
         o[f"bU_{c}"] == o["bU_x"] + i for i, c in enumerate(CHANNELS))
     lumped = (_LUMPED_VIRTUAL.format(c_d=col["D_x"], o_bu=o["bU_x"]) if virtual
               else _LUMPED_GENERIC.format(c_d=col["D_x"]))
-    copy_u = "".join(f"            U[{i}] = out[{o[f'U{i + 1}']}]\n" for i in range(4))
-    errors = "".join(f"            err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
+    copy_u = "".join(f"                U[{i}] = out[{o[f'U{i + 1}']}]\n" for i in range(4))
+    errors = "".join(f"                err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
                      for j, a in enumerate(("roll", "pitch", "yaw")))
     return _SOURCE.format(
         label=f"controller {comp.controller!r}, measurement {comp.measurement!r}",
         controller=comp.controller, measurement=MEASUREMENTS[comp.measurement],
         n_states=N_STATES, n_cstate=cls.state.size, n_out=o.size, n_ref=N_REF,
-        generic_alloc="" if virtual else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n",
+        generic_alloc=("    f = np.empty(6)\n" if virtual
+                       else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,
         c_t=col["t"], c_state=col[STATE_NAMES[0]], c_ref=col["x_ref"], c_u=col["u1"],
         c_dext=col["d_x"])
@@ -231,10 +235,40 @@ _KERNELS = {}
 def _folder():
     from ._cache import cache_dir
 
-    folder = cache_dir("kernels")
+    import numba
+
+    folder = cache_dir(f"kernels-numba{numba.__version__}")
     if folder is None:
-        folder = tempfile.mkdtemp(prefix="ftcanalysis-kernels-")
+        folder = _FALLBACK.get("folder") or tempfile.mkdtemp(prefix="ftcanalysis-kernels-")
+        _FALLBACK["folder"] = folder
     return folder
+
+
+_FALLBACK = {}
+
+
+def kernel_path(comp):
+    """Path of the generated source of a composition, written if it is missing or stale.
+
+    The file is rewritten only when its content differs, so that numba's cache of it (keyed by
+    the file's time stamp) stays valid across processes.
+    """
+    if comp.measurement not in MEASUREMENTS:
+        raise ValueError(f"unknown measurement stage {comp.measurement!r}")
+    folder = _folder()
+    path = os.path.join(folder, f"kernel_{comp.key()}.py")
+    source = _source(comp)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            current = fh.read()
+    except OSError:
+        current = None
+    if current != source:
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(source)
+        os.replace(tmp, path)
+    return path
 
 
 def build_kernel(comp):
@@ -249,25 +283,12 @@ def build_kernel(comp):
     numba dispatcher
         ``run_batch(x0, veh, fp, tp, p, table, lim, dt, n_steps, control_every, transient,
         every, out_cols, acc, trace, status, t_end, rows)``; see :mod:`ftcanalysis.simulator`.
+        It compiles (or loads from numba's cache) on its first call.
     """
     key = comp.key()
     if key in _KERNELS:
         return _KERNELS[key]
-    if comp.measurement not in MEASUREMENTS:
-        raise ValueError(f"unknown measurement stage {comp.measurement!r}")
-    source = _source(comp)
-    folder = _folder()
-    path = os.path.join(folder, f"kernel_{key}.py")
-    try:
-        with open(path, encoding="utf-8") as fh:
-            current = fh.read()
-    except OSError:
-        current = None
-    if current != source:      # written once; an unchanged file keeps numba's cache valid
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
+    path = kernel_path(comp)
     name = f"ftcanalysis_kernel_{key}"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)

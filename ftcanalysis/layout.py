@@ -9,8 +9,8 @@ layout.
 """
 
 import dataclasses
+import types
 import typing
-from collections import namedtuple
 
 import numpy as np
 
@@ -30,8 +30,10 @@ class Layout:
     ----------
     names : tuple of str
     size : int
-    at : namedtuple
-        ``at.<name>`` is the index of ``name`` (use it inside ``@njit`` functions).
+    at : module
+        ``at.<name>`` is the index of ``name`` (use it inside ``@njit`` functions). It is a
+        module object, because numba reads a module's integer attributes as compile-time
+        constants at no cost (a named tuple costs about 2 ms of compilation per use).
     """
 
     def __init__(self, names):
@@ -45,7 +47,9 @@ class Layout:
         self.names = names
         self.size = len(names)
         self._index = {n: i for i, n in enumerate(names)}
-        self.at = namedtuple("At", names)(*range(len(names))) if names else ()
+        self.at = types.ModuleType("ftcanalysis.layout.at")
+        for i, n in enumerate(names):
+            setattr(self.at, n, i)
         self._fields = None     # (attribute path, converter) per slot, for layouts of dataclasses
 
     def __len__(self):

@@ -46,7 +46,7 @@ METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
                      + [f"settling_time_{c}" for c in _POS] + _window_names("steady_"))
 
 
-@njit
+@njit(internal=True)
 def accumulate(acc, t, dt, err, U, U_prev, steady, first):
     """Add one sample to a run's accumulators.
 

@@ -40,7 +40,7 @@ def sign_coefficient(sign):
     return -1.0 if sign == "stable" else 1.0
 
 
-@njit
+@njit(internal=True)
 def ndo_update(x2, xhat2, dhat, f, bu, R, a1, a2, w1, w2, sigma, dt):
     """One forward-Euler step of the observer; returns ``(xhat2, dhat)`` after ``dt`` (s)."""
     innovation = x2 - xhat2

@@ -142,26 +142,34 @@ def _pack(scenarios, cls):
     )
 
 
-def _run_threads(kernel, m, per_run, shared, outputs):
-    """Call ``kernel`` on contiguous slices of the ``m`` runs, one thread per numba thread.
+def _run_calls(calls):
+    """Run kernel calls ``(kernel, m, per_run, shared, outputs)`` over the numba threads.
 
-    The kernels release the GIL; the slices are views, so the kernels write ``outputs`` in place.
+    Each call's ``m`` runs are cut into contiguous slices of about ``total / threads`` runs, and
+    the slices of every call share one pool of threads (the kernels release the GIL; slices are
+    views, so the kernels write ``outputs`` in place). A batch of three controllers with one
+    run each thus uses every core, as one kernel over three runs would.
     """
     import numba
 
-    threads = max(1, min(numba.get_num_threads(), m))
-    bounds = np.linspace(0, m, threads + 1).astype(int)
+    total = sum(c[1] for c in calls)
+    threads = max(1, min(numba.get_num_threads(), total))
+    size = max(1, -(-total // threads))
+    tasks = [(kernel, a, min(m, a + size), per_run, shared, outputs)
+             for kernel, m, per_run, shared, outputs in calls for a in range(0, m, size)]
 
-    def call(a, b):
+    def run(task):
+        kernel, a, b, per_run, shared, outputs = task
         kernel(*(v[a:b] for v in per_run), *shared, *(v[a:b] for v in outputs))
 
-    if threads == 1:
-        call(0, m)
+    if threads == 1 or len(tasks) == 1:
+        for task in tasks:
+            run(task)
         return
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        for f in [pool.submit(call, a, b) for a, b in zip(bounds[:-1], bounds[1:])]:
+        for f in [pool.submit(run, task) for task in tasks]:
             f.result()
 
 
@@ -213,19 +221,21 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     groups = {}
     for i, c in enumerate(controllers):
         groups.setdefault(c, []).append(i)
+    calls = []
     for name, idx in groups.items():
         cls = get_controller(name)
-        kernel = build_kernel(Composition(name))
         p = _pack([scenarios[i] for i in idx], cls)
         m = len(idx)
         out_cols = np.array([column[o] for o in cls.outputs], dtype=np.int64)
-        g_trace = np.full((m, n_rows, len(names)), np.nan)
-        g_acc, g_status = np.zeros((m, N_ACC)), np.zeros(m, dtype=np.int64)
-        g_t_end, g_rows = np.zeros(m), np.zeros(m, dtype=np.int64)
+        outputs = [np.zeros((m, N_ACC)), np.full((m, n_rows, len(names)), np.nan),
+                   np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m, dtype=np.int64)]
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
                    p["n_steps"], p["control_every"], p["transient"]]
-        outputs = [g_acc, g_trace, g_status, g_t_end, g_rows]
-        _run_threads(kernel, m, per_run, (trace_every, out_cols), outputs)
+        calls.append((build_kernel(Composition(name)), m, per_run, (trace_every, out_cols),
+                      outputs))
+    _run_calls(calls)
+    for (name, idx), call in zip(groups.items(), calls):
+        g_acc, g_trace, g_status, g_t_end, g_rows = call[4]
         acc[idx], status[idx], t_end[idx], rows[idx] = g_acc, g_status, g_t_end, g_rows
         if n_rows:
             trace[idx] = g_trace

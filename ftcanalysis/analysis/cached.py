@@ -39,31 +39,37 @@ def check(scenario, trace=None, use_cache=True):
     return _cached("check", scenario, compute, use_cache)
 
 
-def linear_numbers(scenario, use_cache=True, analysis=None):
+def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
     """The JSON document of ``ftc linear`` (``LinearAnalysis.numbers``) for ``scenario``.
 
-    ``analysis``, a :class:`~ftcanalysis.analysis.linear.LinearAnalysis` of the same scenario
+    ``controllers`` are registered names (default: every one). ``analysis``, a
+    :class:`~ftcanalysis.analysis.linear.LinearAnalysis` of the same scenario and controllers
     that the caller already has, is used instead of a new one when the cache has no entry.
     """
+    from ..controllers import controller_names
+
+    controllers = controller_names() if controllers is None else list(controllers)
+
     def compute():
         if analysis is not None:
             return analysis.numbers
         from .linear import linear_analysis
 
-        return linear_analysis(scenario).numbers
+        return linear_analysis(scenario, controllers).numbers
 
-    return _cached("linear", scenario, compute, use_cache)
+    return _cached("linear", scenario, compute, use_cache, controllers)
 
 
 def _plain(doc):
     return json.loads(json.dumps(doc, default=float))
 
 
-def _cached(kind, scenario, compute, use_cache):
+def _cached(kind, scenario, compute, use_cache, controllers=None):
     from ..controllers import controller_names, source_key
 
+    names = controller_names() if controllers is None else controllers
     key = {"scenario": scenario.to_dict(),
-           "controllers": {name: source_key(name) for name in controller_names()}}
+           "controllers": [[name, source_key(name)] for name in names]}
     doc = load_json(kind, key) if use_cache else None
     if doc is None:
         doc = _plain(compute())

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from .._config import build
 from .._output import SWEEP_FILES, dumps, write_atomic
+from ..controllers import plugin_paths
 from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
 from ..simulator import simulate
@@ -55,7 +56,7 @@ def _cell(value):
         else json.dumps(value)
 
 
-def run_chunk(base, axis_keys, items, threads=1):
+def run_chunk(base, axis_keys, items, threads=1, plugins=()):
     """Simulate one chunk; returns its store rows.
 
     Parameters
@@ -66,8 +67,14 @@ def run_chunk(base, axis_keys, items, threads=1):
     items : list of (case, seed, controller, axis values)
     threads : int
         numba threads for this call (1 in pool workers, so that workers do not oversubscribe).
+    plugins : sequence of str
+        Plugin files that register the sweep's user controllers (loaded once per process).
     """
     import numba
+
+    from ..controllers import load_plugins
+
+    load_plugins(plugins)
 
     previous = numba.get_num_threads()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
@@ -103,12 +110,12 @@ def _progress(total):
                 dynamic_ncols=True, desc="ftc sweep")
 
 
-def _run_local(spec, chunks, write, bar):
+def _run_local(spec, chunks, write, bar, plugins):
     for chunk in chunks:
-        write(run_chunk(spec.base, spec.axis_keys, chunk, threads=1), bar)
+        write(run_chunk(spec.base, spec.axis_keys, chunk, threads=1, plugins=plugins), bar)
 
 
-def _run_process(spec, chunks, write, bar, workers):
+def _run_process(spec, chunks, write, bar, workers, plugins):
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -124,7 +131,8 @@ def _run_process(spec, chunks, write, bar, workers):
         try:
             for k in pending:
                 attempts[k] += 1
-                futures[pool.submit(run_chunk, spec.base, spec.axis_keys, chunks[k])] = k
+                futures[pool.submit(run_chunk, spec.base, spec.axis_keys, chunks[k], 1,
+                                    plugins)] = k
             broken = []
             waiting = set(futures)
             while waiting:
@@ -151,7 +159,7 @@ def _run_process(spec, chunks, write, bar, workers):
         pool.shutdown(wait=True)
 
 
-def _run_dask(spec, chunks, write, bar, workers, scheduler):
+def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -166,7 +174,7 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler):
         client = Client(cluster)
     try:
         base = client.scatter(spec.base, broadcast=True)
-        futures = [client.submit(run_chunk, base, spec.axis_keys, chunk, pure=False)
+        futures = [client.submit(run_chunk, base, spec.axis_keys, chunk, 1, plugins, pure=False)
                    for chunk in chunks]
         for fut in as_completed(futures):
             write(fut.result(), bar)
@@ -232,13 +240,14 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
                 bar.update(len(rows))
 
         chunks = _chunks(spec, todo, max(1, int(chunk_size)))
+        plugins = plugin_paths(spec.controllers)
         try:
             if executor == "local":
-                _run_local(spec, chunks, write, bar)
+                _run_local(spec, chunks, write, bar, plugins)
             elif executor == "process":
-                _run_process(spec, chunks, write, bar, workers)
+                _run_process(spec, chunks, write, bar, workers, plugins)
             else:
-                _run_dask(spec, chunks, write, bar, workers, scheduler)
+                _run_dask(spec, chunks, write, bar, workers, scheduler, plugins)
         finally:
             if bar is not None:
                 bar.close()

@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from .._config import ConfigError, build, check, format_value, line_safe, parse_key, set_key
-from ..controllers import CONTROLLERS
+from ..controllers import controller_names, get_controller, load_plugin, source_key
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 
 __all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS"]
 
 AXIS_FORMS = ("linspace", "logspace", "values")
 MAX_RUNS = 5_000_000
-_TOP = {"name": str, "description": str, "base": str, "controllers": list,
+_TOP = {"name": str, "description": str, "base": str, "controllers": list, "plugins": list,
         "failure_threshold": float, "seeds": int, "seed": int, "samples": int,
         "sample_seed": int, "set": dict, "axes": dict}
 
@@ -84,7 +84,8 @@ class SweepSpec:
     def digest(self):
         """Hash of everything that defines the runs' results (the store is keyed by it)."""
         doc = {"base": self.base, "axes": self.axes, "controllers": self.controllers,
-               "seeds": self.seeds, "seed": self.seed, "cases": self.cases}
+               "seeds": self.seeds, "seed": self.seed, "cases": self.cases,
+               "sources": [source_key(c) for c in self.controllers]}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -206,16 +207,25 @@ def load_sweep(path):
     if data.get("failure_threshold", 1.0) <= 0:
         problems.append(_problem(source, "failure_threshold",
                                  f"must be > 0 (got {data['failure_threshold']})"))
-    controllers = data.get("controllers", list(CONTROLLERS))
+    for i, rel in enumerate(data.get("plugins", [])):
+        if not isinstance(rel, str):
+            problems.append(_problem(source, f"plugins[{i}]", f"must be a path to a Python "
+                                     f"file (got {format_value(rel)})"))
+            continue
+        try:
+            load_plugin(Path(source).parent / rel)
+        except ConfigError as exc:
+            problems += [_problem(source, f"plugins[{i}]", line) for line in exc.problems]
+    if problems:
+        raise ConfigError(problems)
+    controllers = data.get("controllers", controller_names())
     if not controllers:
         problems.append(_problem(source, "controllers", "must name at least one controller"))
     for i, c in enumerate(controllers):
-        if not isinstance(c, str) or c not in CONTROLLERS:
-            close = difflib.get_close_matches(str(c), list(CONTROLLERS), n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            problems.append(_problem(source, f"controllers[{i}]", f"unknown controller "
-                                     f"{format_value(c)} (choose from "
-                                     f"{', '.join(CONTROLLERS)}){hint}"))
+        try:
+            get_controller(c, f"{source}: controllers[{i}]")
+        except ConfigError as exc:
+            problems += exc.problems
     if len(set(map(str, controllers))) != len(controllers):
         problems.append(_problem(source, "controllers", "names a controller twice"))
     if problems:

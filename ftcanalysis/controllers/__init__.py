@@ -21,7 +21,7 @@ from .pid import PID, PIDSpec
 from .smc import NDOSMC, SMC, NDOSMCSpec, SMCSpec
 
 __all__ = ["CONTROLLERS", "register_controller", "get_controller", "controller_names",
-           "load_plugin", "load_plugins", "source_key", "ControllerTable", "PIDSpec", "SMCSpec", "NDOSMCSpec",
+           "load_plugin", "load_plugins", "plugin_paths", "source_key", "ControllerTable", "PIDSpec", "SMCSpec", "NDOSMCSpec",
            "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "ftcanalysis.controllers"
@@ -171,6 +171,12 @@ def load_plugin(path):
                            "ftcanalysis.register_controller(YourController) in the file)"])
     _PLUGINS[resolved] = (digest, module, names)
     return names
+
+
+def plugin_paths(names):
+    """Files of the plugins that registered the named controllers (for worker processes)."""
+    modules = {CONTROLLERS[n].__module__ for n in names if n in CONTROLLERS}
+    return [path for path, (_, module, _) in _PLUGINS.items() if module.__name__ in modules]
 
 
 def load_plugins(paths):

@@ -26,13 +26,13 @@ def allocate(ux, uy, uz, yaw, mass):
     return thrust, np.arcsin(arg), np.arctan2(ux * cps + uy * sps, uz)
 
 
-@njit
+@njit(internal=True)
 def filter_output(raw, value, rate, omega, zeta):
     """Second derivative of the filtered command: ``omega^2 (raw - a) - 2 zeta omega a'``."""
     return omega * omega * (raw - value) - 2.0 * zeta * omega * rate
 
 
-@njit
+@njit(internal=True)
 def filter_update(value, rate, accel, dt):
     """Forward-Euler step of the command filter; returns ``(value, rate)``."""
     return value + dt * rate, rate + dt * accel

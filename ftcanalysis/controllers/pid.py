@@ -31,7 +31,7 @@ class PIDSpec:
     attitude: PIDGains = field(default_factory=lambda: PID_ATTITUDE_DEFAULT)
 
 
-@njit
+@njit(internal=True)
 def pid_law(e, edot, acc_ref, integral, kp, ki, kd, i_limit, dt):
     """Returns ``(b U, integral after dt)``."""
     out = acc_ref + kp * e + kd * edot + ki * integral

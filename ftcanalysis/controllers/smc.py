@@ -62,14 +62,14 @@ def switch(s, kind, boundary):
     return np.tanh(s / boundary)
 
 
-@njit
+@njit(internal=True)
 def position_law(e, edot, acc_ref, f, dhat, c, eps, eta, kind, boundary):
     """``(b U, s)`` of the exponential-reaching-law position SMC."""
     s = edot + c * e
     return acc_ref - f - dhat + c * edot + eps * switch(s, kind, boundary) + eta * s, s
 
 
-@njit
+@njit(internal=True)
 def attitude_law(e, edot, acc_ref, f, dhat, c, k1, k2, alpha, beta, kind, boundary):
     """``(b U, s)`` of the double-power-reaching-law attitude SMC."""
     s = edot + c * e
@@ -79,7 +79,7 @@ def attitude_law(e, edot, acc_ref, f, dhat, c, k1, k2, alpha, beta, kind, bounda
     return acc_ref - f - dhat + c * edot + reach * sw, s
 
 
-@njit
+@njit(internal=True)
 def _power(x, p):
     """``x ** p`` for ``x >= 0``, with the paper's exponents 1.5 and 0.5 through ``sqrt``."""
     if p == 0.5:

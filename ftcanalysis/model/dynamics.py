@@ -22,7 +22,7 @@ _V = VEHICLE.at
 _S = STATE.at
 
 
-@njit
+@njit(internal=True)
 def drift_terms(x, veh):
     """Input-free part of each channel's acceleration, ``f`` in ``q'' = f + b U + D``.
 
@@ -50,7 +50,7 @@ def drift_terms(x, veh):
             (ix - iy) / iz * p * q - veh[_V.K6] / iz * r)
 
 
-@njit
+@njit(internal=True)
 def drift(x, veh, f):
     """:func:`drift_terms` written into ``f`` (shape (6,))."""
     f[0], f[1], f[2], f[3], f[4], f[5] = drift_terms(x, veh)   # constant indices: no tuple loop

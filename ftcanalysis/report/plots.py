@@ -10,10 +10,23 @@ import re
 
 import numpy as np
 
-__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "COLORS"]
+__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "COLORS", "color"]
 
 BINS = 400
 COLORS = {"pid": "#1f77b4", "smc": "#d62728", "ndo-smc": "#2ca02c", "ref": "#000000"}
+#: Colours of the other controllers, in registration order.
+_PALETTE = ("#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
+
+
+def color(name):
+    """Line colour of a controller (fixed for the built-ins, by registration order otherwise)."""
+    if name in COLORS:
+        return COLORS[name]
+    from ..controllers import controller_names
+
+    others = [n for n in controller_names() if n not in COLORS]
+    k = others.index(name) if name in others else len(others)
+    return _PALETTE[k % len(_PALETTE)]
 _RC = {"svg.hashsalt": "ftcanalysis", "svg.fonttype": "none", "font.size": 8,
        "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7, "lines.linewidth": 0.9,
        "axes.grid": True, "grid.alpha": 0.3, "svg.image_inline": True}
@@ -68,7 +81,7 @@ def _line(ax, t, y, **kw):
 
 def _mark_end(ax, result, i, t, y):
     if result.status[i] != "ok" and len(t):
-        ax.plot([t[-1]], [y[-1]], "x", color=COLORS[result.controllers[i]], markersize=6)
+        ax.plot([t[-1]], [y[-1]], "x", color=color(result.controllers[i]), markersize=6)
 
 
 def scenario_figures(scenario, result):
@@ -84,7 +97,7 @@ def scenario_figures(scenario, result):
         ax[0, 0].plot(tr0["x_ref"], tr0["y_ref"], "--", color=COLORS["ref"], label="reference")
         ax[0, 1].plot(tr0["t"], tr0["z_ref"], "--", color=COLORS["ref"], label="reference")
         for i, tr in enumerate(traces):
-            c = COLORS[names[i]]
+            c = color(names[i])
             ax[0, 0].plot(*_thin(tr["x"], tr["y"]), color=c, label=names[i])
             _line(ax[0, 1], tr["t"], tr["z"], color=c, label=names[i])
             _mark_end(ax[0, 1], result, i, tr["t"], tr["z"])
@@ -97,7 +110,7 @@ def scenario_figures(scenario, result):
         fig, ax = _figure(3)
         for r, ch in enumerate("xyz"):
             for i, tr in enumerate(traces):
-                _line(ax[r, 0], tr["t"], tr[f"{ch}_ref"] - tr[ch], color=COLORS[names[i]],
+                _line(ax[r, 0], tr["t"], tr[f"{ch}_ref"] - tr[ch], color=color(names[i]),
                       label=names[i])
             ax[r, 0].set(ylabel=f"e_{ch} [m]")
         ax[0, 0].legend(loc="best", ncols=3)
@@ -107,7 +120,7 @@ def scenario_figures(scenario, result):
         fig, ax = _figure(3)
         for r, ch in enumerate(("roll", "pitch", "yaw")):
             for i, tr in enumerate(traces):
-                c = COLORS[names[i]]
+                c = color(names[i])
                 _line(ax[r, 0], tr["t"], tr[ch], color=c, label=f"{names[i]}")
                 _line(ax[r, 0], tr["t"], tr[f"{ch}_cmd"], color=c, linestyle=":", linewidth=0.8)
             ax[r, 0].set(ylabel=f"{ch} [rad]")
@@ -120,7 +133,7 @@ def scenario_figures(scenario, result):
         units = ("N", "N m", "N m", "N m")
         for j, tr in enumerate(traces):
             for r in range(4):
-                _line(ax[r, j], tr["t"], tr[f"U{r + 1}"], color=COLORS[names[j]],
+                _line(ax[r, j], tr["t"], tr[f"U{r + 1}"], color=color(names[j]),
                       label="commanded U")
                 _line(ax[r, j], tr["t"], tr[f"u{r + 1}"], color="#555555", linestyle="--",
                       linewidth=0.7, label="applied u")
@@ -164,8 +177,8 @@ def bode_figures(bode):
             fig, ax = _figure(2, len(loops), height=1.9)
             for j, (ch, by_ctrl) in enumerate(loops.items()):
                 for name, (w, mag, ph) in by_ctrl.items():
-                    ax[0, j].semilogx(w, mag, color=COLORS[name], label=name)
-                    ax[1, j].semilogx(w, ph, color=COLORS[name])
+                    ax[0, j].semilogx(w, mag, color=color(name), label=name)
+                    ax[1, j].semilogx(w, ph, color=color(name))
                 ax[0, j].axhline(0, color="k", linewidth=0.5)
                 ax[1, j].axhline(-180, color="k", linewidth=0.5)
                 ax[0, j].set(title=f"loop {ch}", ylabel="|L| [dB]" if j == 0 else "")

@@ -129,6 +129,9 @@ def _paper_tables(study):
                 measured = []
                 for src in sources:
                     r = _run(study, src, ctrl)
+                    if r is None:
+                        measured.append((src, "not in this report", ""))
+                        continue
                     if r["status"] != "ok":
                         measured.append((src, f"diverged at {r['t_end']:.2f} s", ""))
                         continue
@@ -145,15 +148,15 @@ def _notes(study):
     """Each reading of the paper with what the study measured about it."""
     measured = {}
     i = _find(study, "paper-fault-printed")
-    if i is not None:
-        r = _run(study, "paper-fault-printed", "ndo-smc")
+    r = _run(study, "paper-fault-printed", "ndo-smc")
+    if r is not None:
         poles = study.checks[i]["observer"]["attitude"]["poles"]
         measured["Observer sign"] = (
             f"paper-fault-printed: NDO-SMC {r['status']} at t = {r['t_end']:.3f} s; the "
             f"printed attitude observer's poles are "
             + ", ".join(f"{p[0]:+.4g}" for p in poles) + " rad/s.")
     i = _find(study, "paper-fault-accel")
-    if i is not None:
+    if i is not None and "ndo-smc" in study.results[i].controllers:
         res = study.results[i]
         k = res.controllers.index("ndo-smc")
         tr = res.trace(k)

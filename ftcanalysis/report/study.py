@@ -11,7 +11,7 @@ import numpy as np
 
 from ..analysis.cached import check, linear_numbers
 from ..analysis.linear import linear_analysis
-from ..controllers import CONTROLLERS
+from ..controllers import controller_names, get_controller
 from ..simulator import compare
 
 __all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "BODE_CHANNELS"]
@@ -32,7 +32,10 @@ class Study:
     ----------
     scenarios : list of Scenario
     results : list of SimResult
-        ``results[i]`` is scenario ``i`` under :data:`CONTROLLERS`, with traces.
+        ``results[i]`` is scenario ``i`` under every controller of ``controllers``, with
+        traces.
+    controllers : list of str
+        The registered controllers compared.
     checks, linear : list of dict
         ``ftc check`` and ``ftc linear`` documents per scenario.
     bode : dict
@@ -43,6 +46,7 @@ class Study:
     """
 
     scenarios: list
+    controllers: list = field(default_factory=controller_names)
     results: list = field(default_factory=list)
     checks: list = field(default_factory=list)
     linear: list = field(default_factory=list)
@@ -59,19 +63,21 @@ def _bode(lin):
     from ..analysis import linear as la
 
     omega = np.logspace(-2, 3, 400)
-    loops = {ch: {name: (omega, *la.bode(lin.loops[ch][name], omega)) for name in CONTROLLERS}
+    loops = {ch: {name: (omega, *la.bode(L, omega)) for name, L in lin.loops[ch].items()}
              for ch in BODE_CHANNELS}
     observers = {name: (omega, *la.bode(G, omega)) for name, G in lin.observers.items()
                  if all(p.real < 0 for p in G.poles())}
     return {"loops": loops, "observer": observers}
 
 
-def run_study(scenarios, progress=None, use_cache=True):
+def run_study(scenarios, progress=None, use_cache=True, controllers=None):
     """Simulate, check and linearise every scenario.
 
     Parameters
     ----------
     scenarios : sequence of Scenario
+    controllers : sequence of str, optional
+        Registered controller names (default: every one).
     progress : callable, optional
         ``progress(message)`` is called before each step.
     use_cache : bool
@@ -82,24 +88,26 @@ def run_study(scenarios, progress=None, use_cache=True):
     Study
     """
     say = progress or (lambda message: None)
-    study = Study(scenarios=list(scenarios))
+    controllers = controller_names() if controllers is None else list(controllers)
+    for name in controllers:
+        get_controller(name)
+    study = Study(scenarios=list(scenarios), controllers=controllers)
     n = len(study.scenarios)
     clock = time.perf_counter
     t = {"simulation": 0.0, "symbolic": 0.0, "linear": 0.0}
     for i, s in enumerate(study.scenarios):
-        say(f"[{i + 1}/{n}] {s.name}: simulating {', '.join(CONTROLLERS)}")
+        say(f"[{i + 1}/{n}] {s.name}: simulating {', '.join(controllers)}")
         t0 = clock()
-        study.results.append(compare(s, tuple(CONTROLLERS), traces=True,
-                                     trace_every=TRACE_EVERY))
+        study.results.append(compare(s, controllers, traces=True, trace_every=TRACE_EVERY))
         t1 = clock()
         say(f"[{i + 1}/{n}] {s.name}: symbolic conditions")
         study.checks.append(check(s, use_cache=use_cache))
         t2 = clock()
         say(f"[{i + 1}/{n}] {s.name}: linear analysis")
         if i == 0:      # the first scenario's python-control objects also give the Bode plots
-            first = linear_analysis(s)
+            first = linear_analysis(s, controllers)
             study.bode = _bode(first)
-        study.linear.append(linear_numbers(s, use_cache=use_cache,
+        study.linear.append(linear_numbers(s, use_cache=use_cache, controllers=controllers,
                                            analysis=first if i == 0 else None))
         t3 = clock()
         t["simulation"] += t1 - t0

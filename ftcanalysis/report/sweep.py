@@ -8,7 +8,7 @@ from .._config import build
 from .._output import write_atomic
 from ..analysis.linear import ACTUATOR, DRIVING_ANGLE
 from ..scenarios import Scenario
-from .plots import COLORS, _figure, to_svg
+from .plots import _figure, color, to_svg
 from .render import environment, versions
 
 __all__ = ["render_sweep", "linear_rho_min"]
@@ -54,11 +54,11 @@ def _figures(spec, summary):
             x = values if numeric else list(range(len(values)))
             rho = linear_rho_min(spec, axis["key"]) if numeric else None
             for c in spec.controllers:
-                ax[0, 0].plot(x, axis["failure_fraction"][c], "o-", color=COLORS[c], label=c)
-                ax[0, 1].plot(x, axis["median_rmse"][c], "o-", color=COLORS[c], label=c)
+                ax[0, 0].plot(x, axis["failure_fraction"][c], "o-", color=color(c), label=c)
+                ax[0, 1].plot(x, axis["median_rmse"][c], "o-", color=color(c), label=c)
                 if rho and np.isfinite(rho[c]) and rho[c] > 0:
                     for a in ax[0]:
-                        a.axvline(rho[c], color=COLORS[c], linestyle=":", linewidth=1.0)
+                        a.axvline(rho[c], color=color(c), linestyle=":", linewidth=1.0)
             ax[0, 1].axhline(spec.failure_threshold, color="k", linewidth=0.6, linestyle="--",
                              label="failure threshold")
             ax[0, 0].set(xlabel=axis["key"], ylabel="failed fraction", ylim=(-0.05, 1.05))

@@ -1,0 +1,120 @@
+"""This tree's simulator against another revision's, side by side in one run.
+
+For each batch size, the two trees are measured alternately (``--rounds`` times, best of each),
+each in a fresh interpreter, with NDO-SMC (or ``--controller``) on ``paper-fault-accel``: batch
+throughput in scenario-steps per second, and the cold start (compiling with an empty cache, then
+the same call again with the cache filled) of ``simulate`` of the one composition and of the
+three built-in controllers in one batch (what ``ftc report`` compiles). The other revision is
+checked out with ``git worktree`` into a temporary folder (default: the last commit before the
+component contract, the kernel that held every controller behind an integer code).
+
+Usage: ``python bench/kernels.py [--against REV] [--sizes 1,100,1000,10000] [--rounds 3]``
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+#: The last commit of the integer-coded kernel.
+BEFORE_COMPONENTS = "3b6d6ff99cf30bf15128f3345885ec5cae2b6490"
+
+_WORKER = r'''
+import json, sys, time
+tree = sys.argv[1]
+# import the package of ``tree``, not an installed or editable one
+sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__.lower()]
+sys.path.insert(0, tree)
+import numpy as np
+from importlib import import_module
+import ftcanalysis
+assert ftcanalysis.__file__.startswith(tree), ftcanalysis.__file__
+try:
+    sim = import_module("ftcanalysis.simulator")
+except ImportError:
+    sim = import_module("ftcanalysis.simulate")
+from ftcanalysis.scenarios import load_scenario
+task, arg, controller = sys.argv[2], sys.argv[3], sys.argv[4]
+if task == "throughput":
+    n, duration = (float(v) for v in arg.split(":"))
+    n = int(n)
+    s = load_scenario("paper-fault-accel", [f"duration={duration}"])
+    sim.simulate(s, controller)                               # compile or load
+    best = np.inf
+    for _ in range(3 if n <= 100 else 1):
+        t0 = time.perf_counter()
+        r = sim.simulate([s] * n, controller, traces=False)
+        best = min(best, time.perf_counter() - t0)
+    steps = float(np.sum(np.round(r.t_end / s.dt)))
+    print(json.dumps({"rate": steps / best}))
+else:
+    s = load_scenario("paper-fault-accel", ["duration=0.1"])
+    names = [controller] if arg == "one" else ["pid", "smc", "ndo-smc"]
+    t0 = time.perf_counter()
+    sim.simulate([s] * len(names), names)
+    print(json.dumps({"wall": time.perf_counter() - t0}))
+'''
+
+
+def _run(tree, task, arg, controller, cache):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["FTC_CACHE_DIR"] = cache
+    out = subprocess.run([sys.executable, "-c", _WORKER, str(tree), task, arg, controller],
+                         env=env, capture_output=True, text=True, check=True,
+                         cwd=tempfile.gettempdir())
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--against", default=BEFORE_COMPONENTS, help="git revision to compare with")
+    ap.add_argument("--sizes", default="1,100,10000")
+    ap.add_argument("--batch-duration", type=float, default=4.0,
+                    help="flight duration (s) for n >= 1000 (throughput does not depend on it)")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--controller", default="ndo-smc")
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="ftc-bench-kernels-"))
+    old = work / "old"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old),
+                    args.against], check=True)
+    trees = {"this tree": ROOT, args.against[:10]: old}
+    try:
+        caches = {label: str(work / f"cache-{k}") for k, label in enumerate(trees)}
+        print(f"{args.controller} on paper-fault-accel, dt = 1 ms; best of {args.rounds} "
+              "alternating rounds, scenario-steps per second")
+        print(f"{'n':>7}  " + "  ".join(f"{label:>14}" for label in trees) + "     ratio")
+        for n in (int(v) for v in args.sizes.split(",")):
+            duration = 40.0 if n < 1000 else args.batch_duration
+            best = {label: 0.0 for label in trees}
+            for _ in range(args.rounds):
+                for label, tree in trees.items():
+                    rate = _run(tree, "throughput", f"{n}:{duration}", args.controller,
+                                caches[label])["rate"]
+                    best[label] = max(best[label], rate)
+            a, b = best.values()
+            print(f"{n:>7}  " + "  ".join(f"{v:>14,.0f}" for v in best.values())
+                  + f"  {a / b:>8.3f}")
+        print("\ncold start of simulate (s): empty cache, then the same call with it filled")
+        print(f"{'call':<34}" + "".join(f"{label + ' cold':>17}{'warm':>7}" for label in trees))
+        for what, arg in (("one controller", "one"), ("pid, smc, ndo-smc in one batch", "all")):
+            row = {}
+            for label, tree in trees.items():
+                colds, warms = [], []
+                for r in range(args.rounds):
+                    cache = str(work / f"cold-{label.replace(' ', '-')}-{arg}-{r}")
+                    colds.append(_run(tree, "cold", arg, args.controller, cache)["wall"])
+                    warms.append(_run(tree, "cold", arg, args.controller, cache)["wall"])
+                row[label] = (min(colds), min(warms))
+            print(f"{what:<34}" + "".join(f"{c:>17.2f}{w:>7.2f}" for c, w in row.values()))
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
+                       check=False)
+
+
+if __name__ == "__main__":
+    main()
