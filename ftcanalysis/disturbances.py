@@ -14,15 +14,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
+from .layout import Layout
 from .model.state import CHANNEL_INDEX, CHANNELS
 from .params import param
 
-__all__ = ["Disturbance", "KINDS", "NOISE_TERMS", "terms", "evaluate", "N_TERM_FIELDS"]
+__all__ = ["Disturbance", "KINDS", "NOISE_TERMS", "terms", "evaluate", "N_TERM_FIELDS", "TERM"]
 
 KINDS = ("sine", "cosine", "constant", "step", "noise")
 NOISE_TERMS = 32
 #: Columns of a term row: channel, amplitude, omega, phase, start.
-N_TERM_FIELDS = 5
+#: A term row: channel index, amplitude, omega (rad/s), phase (rad), start (s).
+TERM = Layout(("channel", "amplitude", "omega", "phase", "start"))
+N_TERM_FIELDS = TERM.size
+_T = TERM.at
 
 
 @dataclass(frozen=True)
@@ -78,5 +82,6 @@ def evaluate(t, table, d):
     for i in range(6):
         d[i] = 0.0
     for k in range(table.shape[0]):
-        if t >= table[k, 4]:
-            d[int(table[k, 0])] += table[k, 1] * np.sin(table[k, 2] * t + table[k, 3])
+        if t >= table[k, _T.start]:
+            d[int(table[k, _T.channel])] += table[k, _T.amplitude] * np.sin(
+                table[k, _T.omega] * t + table[k, _T.phase])

@@ -19,20 +19,36 @@ reference they are tested against.
 import numpy as np
 
 from ._jit import njit
+from .layout import Layout
 from .model.state import CHANNELS, INPUT_NAMES
 
 __all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "N_ACC",
-           "SETTLING_BAND"]
+           "ACCUMULATORS", "SETTLING_BAND"]
 
 SETTLING_BAND = 0.02
 
-# accumulator layout, per window (0: whole run, 1: t >= transient)
-_COUNT, _SQ, _MAX, _EFF, _TV = 0, 1, 7, 10, 14
-_WINDOW = 18
-_OVER, _LAST_OUT, _STEP = 36, 39, 42
-N_ACC = 45
-
 _POS = CHANNELS[:3]
+
+
+def _window_slots(prefix):
+    return ([f"{prefix}count"] + [f"{prefix}sq_{c}" for c in CHANNELS]
+            + [f"{prefix}max_{c}" for c in _POS] + [f"{prefix}effort_{u}" for u in INPUT_NAMES]
+            + [f"{prefix}tv_{u}" for u in INPUT_NAMES])
+
+
+#: Accumulators of a run: two windows (the whole run, ``t >= transient``) of sample count, sums
+#: of squared errors, largest position errors, effort and total variation, then the step-response
+#: state (largest overshoot, last time outside the settling band, step size) of x, y, z.
+ACCUMULATORS = Layout(_window_slots("all_") + _window_slots("steady_")
+                      + [f"overshoot_{c}" for c in _POS] + [f"last_out_{c}" for c in _POS]
+                      + [f"step_{c}" for c in _POS])
+N_ACC = ACCUMULATORS.size
+_A = ACCUMULATORS.at
+# offsets inside a window, and of the second window
+_COUNT, _SQ, _MAX = 0, _A.all_sq_x - _A.all_count, _A.all_max_x - _A.all_count
+_EFF, _TV = _A.all_effort_u1 - _A.all_count, _A.all_tv_u1 - _A.all_count
+_WINDOW = _A.steady_count - _A.all_count
+_OVER, _LAST_OUT, _STEP = _A.overshoot_x, _A.last_out_x, _A.step_x
 
 
 def _window_names(prefix):

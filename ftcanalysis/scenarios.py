@@ -29,8 +29,8 @@ from .faults import FaultSpec
 from .params import CommandFilter, VehicleParams, param
 from .trajectory import TrajectorySpec
 
-__all__ = ["Scenario", "DivergenceLimits", "ControlSpec", "BUILTINS", "builtin_names", "load_scenario",
-           "parse_overrides", "ConfigError", "MAX_STEPS"]
+__all__ = ["Scenario", "DivergenceLimits", "ControlSpec", "BUILTINS", "builtin_names",
+           "load_scenario", "parse_overrides", "ConfigError", "MAX_STEPS"]
 
 #: Upper bound on the time steps of one run (duration / dt).
 MAX_STEPS = 20_000_000

@@ -19,9 +19,9 @@ import numpy as np
 
 from ._output import write_atomic
 from .controllers import get_controller
-from .disturbances import N_TERM_FIELDS, evaluate, terms
+from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
 from .faults import apply_fault
-from .kernel import STATUS, TRACE_BASE, Composition, build_kernel
+from .kernel import LIMITS, STATUS, TRACE_BASE, Composition, build_kernel
 from .metrics import N_ACC, finalize, nested
 from .model.dynamics import plant_rhs
 from .model.state import N_STATES
@@ -124,7 +124,7 @@ def _pack(scenarios, cls):
     tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
     n_terms = max(1, max(len(t) for t in tables))
     table = np.zeros((n, n_terms, N_TERM_FIELDS))
-    table[:, :, 4] = np.inf   # padding rows never start
+    table[:, :, TERM["start"]] = np.inf   # padding rows never start
     for r, t in enumerate(tables):
         table[r, :len(t)] = t
     return dict(
@@ -134,7 +134,7 @@ def _pack(scenarios, cls):
         tp=np.array([s.trajectory.pack() for s in scenarios]),
         p=np.array([cls.pack(s) for s in scenarios]).reshape(n, cls.layout().size),
         table=table,
-        lim=np.array([[s.divergence.tilt, s.divergence.position_error] for s in scenarios]),
+        lim=np.array([LIMITS.pack(s.divergence) for s in scenarios]),
         dt=np.array([s.dt for s in scenarios]),
         n_steps=np.array([s.n_steps for s in scenarios], dtype=np.int64),
         control_every=np.array([s.control_every for s in scenarios], dtype=np.int64),
@@ -234,7 +234,7 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
         calls.append((build_kernel(Composition(name)), m, per_run, (trace_every, out_cols),
                       outputs))
     _run_calls(calls)
-    for (name, idx), call in zip(groups.items(), calls):
+    for idx, call in zip(groups.values(), calls):
         g_acc, g_trace, g_status, g_t_end, g_rows = call[4]
         acc[idx], status[idx], t_end[idx], rows[idx] = g_acc, g_status, g_t_end, g_rows
         if n_rows:

@@ -14,3 +14,16 @@ def paper_fault():
 def position_rmse(result, i=0):
     """3-D position RMSE of run ``i`` (m): the root of the sum of the axis MSEs."""
     return float(np.sqrt(sum(result.metrics[f"rmse_{c}"][i] ** 2 for c in "xyz")))
+
+
+@pytest.fixture
+def isolated_registry():
+    """Controllers and plugins registered by a test are forgotten after it."""
+    from ftcanalysis import controllers
+
+    saved, plugins = dict(controllers.CONTROLLERS), dict(controllers._PLUGINS)
+    yield
+    controllers.CONTROLLERS.clear()
+    controllers.CONTROLLERS.update(saved)
+    controllers._PLUGINS.clear()
+    controllers._PLUGINS.update(plugins)

@@ -16,11 +16,12 @@ import ftcanalysis
 from ftcanalysis.cli import main
 from ftcanalysis.components import REQUIRED_OUTPUTS, Controller, Layout, njit, param
 from ftcanalysis.controllers import controller_names, get_controller, register_controller
-from ftcanalysis.layout import Layout as LayoutClass
 from ftcanalysis.metrics import nested
 from ftcanalysis.model.state import N_STATES, STATE_NAMES
 from ftcanalysis.scenarios import ConfigError, load_scenario
 from ftcanalysis.simulator import closed_loop_step, compare, simulate
+
+pytestmark = pytest.mark.usefixtures("isolated_registry")
 
 ROOT = Path(__file__).resolve().parent.parent
 LQR = ROOT / "examples" / "controllers" / "lqr.py"
@@ -56,9 +57,9 @@ def test_layout_of_a_dataclass_flattens_in_declaration_order():
 
 def test_layout_rejects_repeated_and_non_identifier_names():
     with pytest.raises(ValueError, match="repeated: a"):
-        LayoutClass(("a", "b", "a"))
+        Layout(("a", "b", "a"))
     with pytest.raises(ValueError, match="identifiers"):
-        LayoutClass(("a b",))
+        Layout(("a b",))
 
 
 def test_layout_constants_are_compile_time_constants_in_numba():
@@ -250,6 +251,18 @@ def test_example_lqr_runs_through_compare_and_differs_from_every_builtin(capsys)
     assert "lqr" in controller_names()
 
 
+def test_example_lqr_through_simulate_writes_its_traces(tmp_path, capsys):
+    out = tmp_path / "sim"
+    assert main(["simulate", "--scenario", "paper-fault-accel", "--plugin", str(LQR),
+                 "--controller", "lqr", "--set", "duration=4", "--out", str(out),
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["controller"] == "lqr" and doc["status"] == "ok"
+    header = (out / "traces.csv").read_text().splitlines()[0].split(",")
+    assert header[:4] == ["t", "x", "y", "z"] and "U1" in header and "Dhat_x" in header
+    assert json.loads((out / "metrics.json").read_text()) == doc
+
+
 def test_controllers_command_lists_names_and_descriptions(capsys):
     assert main(["controllers", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
@@ -282,7 +295,7 @@ def test_unknown_controller_in_a_sweep_file(tmp_path, capsys):
     sweep.write_text('name = "s"\ncontrollers = ["pid", "ndosmc"]\n[axes]\n"seed" = [0]\n')
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "controllers[1]: ndosmc: unknown controller" in err and "did you mean 'ndo-smc'" in err
+    assert "controllers[1]: unknown controller 'ndosmc'" in err and "did you mean 'ndo-smc'" in err
 
 
 @pytest.mark.parametrize("text, message", [

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..controllers import controller_names, get_controller
 from ..model.dynamics import channel_drag
-from ..model.state import CHANNELS, N_STATES
+from ..model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE
 from ..observers import sign_coefficient
 from .hover import hover_disturbance
 
@@ -96,7 +96,8 @@ def channel_plant(lin, ch, command_filter, vehicle):
     ct = _ct()
     i = CHANNELS.index(ch)
     A, B = np.asarray(lin.A), np.asarray(lin.B)
-    drag = -A[6 + i, 6 + i]
+    rate = STATE[f"v{ch}"] if ch in ("x", "y", "z") else STATE[f"{ch}_rate"]
+    drag = -A[rate, rate]
     if ch in ("x", "y"):
         # acceleration per rad of the driving angle (pitch for x, roll for y) from linearize;
         # the allocation's small-angle command is U / (that gain), so the cascade is unity
@@ -105,8 +106,11 @@ def channel_plant(lin, ch, command_filter, vehicle):
         Bp = np.array([[0, 0], [0, 1], [0, 0], [w * w, 0]])
         Cp = np.array([[1, 0, 0, 0], [0, 1, 0, 0]])
     else:
-        gain = B[6 + i, 0] * vehicle.mass if ch == "z" else B[6 + i, i - 2] * (
-            vehicle.Ix, vehicle.Iy, vehicle.Iz)[i - 3]
+        # the input that drives the channel: thrust for z, the channel's moment otherwise
+        u = "u1" if ch == "z" else f"u{i - 1}"
+        inertia = {"z": vehicle.mass, "roll": vehicle.Ix, "pitch": vehicle.Iy,
+                   "yaw": vehicle.Iz}[ch]
+        gain = B[rate, INPUT_NAMES.index(u)] * inertia
         Ap = np.array([[0, 1], [0, -drag]])
         Bp = np.array([[0, 0], [gain, 1]])
         Cp = np.eye(2)

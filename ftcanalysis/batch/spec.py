@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from .._config import ConfigError, build, check, format_value, line_safe, parse_key, set_key
-from ..controllers import controller_names, get_controller, load_plugin, source_key
+from ..controllers import (
+    controller_names,
+    is_registered,
+    load_plugin,
+    source_key,
+    unknown_controller,
+)
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 
 __all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS"]
@@ -222,10 +228,10 @@ def load_sweep(path):
     if not controllers:
         problems.append(_problem(source, "controllers", "must name at least one controller"))
     for i, c in enumerate(controllers):
-        try:
-            get_controller(c, f"{source}: controllers[{i}]")
-        except ConfigError as exc:
-            problems += exc.problems
+        if not is_registered(c):
+            message = unknown_controller(c).replace("unknown controller",
+                                                    f"unknown controller {format_value(c)}", 1)
+            problems.append(_problem(source, f"controllers[{i}]", message))
     if len(set(map(str, controllers))) != len(controllers):
         problems.append(_problem(source, "controllers", "names a controller twice"))
     if problems:
@@ -252,6 +258,10 @@ def load_sweep(path):
     problems += [_problem(source, f"set.{k}", m) for k, m in check(Scenario, base)]
     if problems:
         raise ConfigError(problems)
+    # the runs carry the gain tables of the sweep's controllers only: a worker process knows the
+    # built-ins and the plugins of those controllers, not every controller registered here
+    base["controllers"] = {k: v for k, v in base.get("controllers", {}).items()
+                           if k in controllers}
 
     axes = []
     for key, spec in data.get("axes", {}).items():

@@ -21,8 +21,9 @@ from .pid import PID, PIDSpec
 from .smc import NDOSMC, SMC, NDOSMCSpec, SMCSpec
 
 __all__ = ["CONTROLLERS", "register_controller", "get_controller", "controller_names",
-           "load_plugin", "load_plugins", "plugin_paths", "source_key", "ControllerTable", "PIDSpec", "SMCSpec", "NDOSMCSpec",
-           "ENTRY_POINT_GROUP"]
+           "load_plugin", "load_plugins", "plugin_paths", "source_key", "ControllerTable",
+           "is_registered", "unknown_controller",
+           "PIDSpec", "SMCSpec", "NDOSMCSpec", "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "ftcanalysis.controllers"
 
@@ -97,14 +98,24 @@ def get_controller(name, source="controller"):
     ConfigError
         ``source: name: unknown controller (choose from ...); did you mean '...'?``
     """
-    names = controller_names()
-    if isinstance(name, str) and name in CONTROLLERS:
+    if is_registered(name):
         return CONTROLLERS[name]
+    shown = line_safe(name) if isinstance(name, str) else format_value(name)
+    raise ConfigError([f"{source}: {shown}: {unknown_controller(name)}"])
+
+
+def is_registered(name):
+    """Whether ``name`` is a registered controller."""
+    controller_names()
+    return isinstance(name, str) and name in CONTROLLERS
+
+
+def unknown_controller(name):
+    """``unknown controller (choose from ...); did you mean '...'?`` for a name."""
+    names = controller_names()
     close = difflib.get_close_matches(str(name), names, n=1, cutoff=0.5)
     hint = f"; did you mean '{close[0]}'?" if close else ""
-    shown = line_safe(name) if isinstance(name, str) else format_value(name)
-    raise ConfigError([f"{source}: {shown}: unknown controller (choose from "
-                       f"{', '.join(names)}){hint}"])
+    return f"unknown controller (choose from {', '.join(names)}){hint}"
 
 
 def source_key(name):
@@ -227,13 +238,9 @@ class ControllerTable(Mapping):
         if not isinstance(data, dict):
             return [(where, f"must be a table (got {format_value(data)})")]
         problems = []
-        names = controller_names()
         for key, value in data.items():
-            if key not in CONTROLLERS:
-                close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.5)
-                hint = f"; did you mean '{close[0]}'?" if close else ""
-                problems.append((f"{where}.{line_safe(key)}", "unknown controller (choose from "
-                                 f"{', '.join(names)}){hint}"))
+            if not is_registered(key):
+                problems.append((f"{where}.{line_safe(key)}", unknown_controller(key)))
                 continue
             problems += check(CONTROLLERS[key].Params, value, f"{where}.{key}")
         return problems

@@ -28,10 +28,12 @@ def linear_rho_min(spec, key):
         return None
     from ..analysis.cached import linear_numbers
 
-    doc = linear_numbers(build(Scenario, spec.base))
+    doc = linear_numbers(build(Scenario, spec.base), controllers=spec.controllers)
     loops = doc["loops"]
     out = {}
     for c in spec.controllers:
+        if not loops["x"][c]["linear_model"]:
+            continue        # no linear model: no line on the envelope
         # the loops this actuator drives, and the horizontal cascades through its angle
         values = [loops[ch][c]["rho_min"] for ch, i in ACTUATOR.items() if i == index]
         values += [loops[h][c]["rho_min_attitude"] for h, angle in DRIVING_ANGLE.items()
@@ -56,7 +58,7 @@ def _figures(spec, summary):
             for c in spec.controllers:
                 ax[0, 0].plot(x, axis["failure_fraction"][c], "o-", color=color(c), label=c)
                 ax[0, 1].plot(x, axis["median_rmse"][c], "o-", color=color(c), label=c)
-                if rho and np.isfinite(rho[c]) and rho[c] > 0:
+                if rho and c in rho and np.isfinite(rho[c]) and rho[c] > 0:
                     for a in ax[0]:
                         a.axvline(rho[c], color=color(c), linestyle=":", linewidth=1.0)
             ax[0, 1].axhline(spec.failure_threshold, color="k", linewidth=0.6, linestyle="--",
