@@ -90,7 +90,8 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=()):
     rows = []
     for i, (case, seed, ctrl, values) in enumerate(items):
         metrics = [float(result.metrics[m][i]) for m in METRIC_NAMES]
-        rows.append((case, seed, ctrl, *(_cell(v) for v in values), str(result.status[i]),
+        # in the order of store_columns
+        rows.append((case, *(_cell(v) for v in values), ctrl, seed, str(result.status[i]),
                      float(result.t_end[i]),
                      *(None if not math.isfinite(v) else v for v in metrics)))
     return rows

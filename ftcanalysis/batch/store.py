@@ -12,7 +12,7 @@ import sqlite3
 
 from ..metrics import METRIC_NAMES
 
-__all__ = ["ResultStore", "StoreError"]
+__all__ = ["ResultStore", "StoreError", "store_columns"]
 
 
 class StoreError(Exception):
@@ -21,6 +21,23 @@ class StoreError(Exception):
 
 def _column(key):
     return '"' + key.replace('"', '""') + '"'
+
+
+def store_columns(spec):
+    """The columns of a sweep's results, declared once, in row order.
+
+    Returns
+    -------
+    list of (str, str, str)
+        ``(name, SQLite name, SQLite type)``: ``results.csv`` uses the names, the store the
+        SQLite names (``case`` is a keyword there, and axis keys are kept apart from the fixed
+        columns as ``axis:KEY``).
+    """
+    return ([("case", "case_index", "INTEGER NOT NULL")]
+            + [(key, f"axis:{key}", "") for key in spec.axis_keys]
+            + [("controller", "controller", "TEXT NOT NULL"), ("seed", "seed", "INTEGER NOT NULL"),
+               ("status", "status", "TEXT NOT NULL"), ("t_end", "t_end", "REAL")]
+            + [(m, m, "REAL") for m in METRIC_NAMES])
 
 
 class ResultStore:
@@ -42,9 +59,9 @@ class ResultStore:
                              "to start again")
         if not create and not exists:
             raise StoreError(f"{path}: no results store to resume")
-        self.axis_columns = [f"axis:{k}" for k in spec.axis_keys]
-        self.columns = (["case", "seed", "controller"] + self.axis_columns
-                        + ["status", "t_end"] + list(METRIC_NAMES))
+        self._declared = store_columns(spec)
+        #: SQLite names of the columns, in row order
+        self.columns = [sql for _, sql, _ in self._declared]
         self.db = sqlite3.connect(path, isolation_level=None)
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=NORMAL")
@@ -54,11 +71,8 @@ class ResultStore:
             self._check_digest()
 
     def _create(self):
-        cols = ", ".join([
-            "case_index INTEGER NOT NULL", "seed INTEGER NOT NULL", "controller TEXT NOT NULL",
-            *(f"{_column(c)}" for c in self.axis_columns), "status TEXT NOT NULL",
-            "t_end REAL", *(f"{_column(m)} REAL" for m in METRIC_NAMES),
-            "PRIMARY KEY (case_index, seed, controller)"])
+        cols = ", ".join([f"{_column(sql)} {kind}".rstrip() for _, sql, kind in self._declared]
+                         + ["PRIMARY KEY (case_index, seed, controller)"])
         with self.db:
             self.db.execute("BEGIN")
             self.db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
@@ -94,23 +108,19 @@ class ResultStore:
     def rows(self):
         """Every row, in (case, seed, controller order of the sweep) order, as tuples."""
         order = {c: i for i, c in enumerate(self.spec.controllers)}
+        case, seed, ctrl = (self.columns.index(c) for c in ("case_index", "seed", "controller"))
         rows = list(self.db.execute("SELECT * FROM runs"))
-        rows.sort(key=lambda r: (r[0], r[1], order.get(r[2], len(order))))
+        rows.sort(key=lambda r: (r[case], r[seed], order.get(r[ctrl], len(order))))
         return rows
 
     def csv_text(self, rows):
-        """``rows`` (from :meth:`rows`) as CSV: axis values, controller, seed, status, t_end,
-        flat metrics."""
+        """``rows`` (from :meth:`rows`) as CSV: case, axis values, controller, seed, status,
+        t_end, flat metrics (:func:`store_columns`; empty cells where a value is missing)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        axes = list(self.spec.axis_keys)
-        w.writerow(["case", *axes, "controller", "seed", "status", "t_end", *METRIC_NAMES])
-        n_axes = len(axes)
+        w.writerow([name for name, _, _ in self._declared])
         for r in rows:
-            case, seed, ctrl = r[0], r[1], r[2]
-            axis_vals = r[3:3 + n_axes]
-            rest = r[3 + n_axes:]
-            w.writerow([case, *axis_vals, ctrl, seed, *("" if v is None else v for v in rest)])
+            w.writerow(["" if v is None else v for v in r])
         return buf.getvalue()
 
     def close(self):

@@ -47,8 +47,8 @@ def summarize(spec, rows, columns):
     """Summary document of a sweep's rows (see the module docstring)."""
     rmse = position_rmse_column(rows, columns)
     status = np.array([r[columns.index("status")] for r in rows], dtype=object)
-    ctrl = np.array([r[2] for r in rows], dtype=object)
-    seeds = np.array([r[1] for r in rows])
+    ctrl = np.array([r[columns.index("controller")] for r in rows], dtype=object)
+    seeds = np.array([r[columns.index("seed")] for r in rows])
     diverged = status != "ok"
     failed = diverged | ~(rmse <= spec.failure_threshold)
     per = {}
