@@ -29,11 +29,14 @@ def source_hash():
 def cache_dir(kind):
     """A writable folder ``<root>/<kind>-<source hash>``, or None.
 
-    The root is ``$FTC_CACHE_DIR``, else ``~/.cache/ftcanalysis``, else the system temporary
-    folder. Creating a new folder deletes those of other source hashes unused for 30 days.
+    The root is ``$FTC_CACHE_DIR``, else the platform's cache folder for ftcanalysis
+    (``platformdirs``: ``$XDG_CACHE_HOME/ftcanalysis`` or ``~/.cache/ftcanalysis`` on Linux),
+    else the system temporary folder. Creating a new folder deletes those of other source hashes
+    unused for 30 days.
     """
-    root = os.environ.get("FTC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
-                                                           "ftcanalysis")
+    import platformdirs
+
+    root = os.environ.get("FTC_CACHE_DIR") or platformdirs.user_cache_dir("ftcanalysis")
     for base in (root, os.path.join(tempfile.gettempdir(), "ftcanalysis-cache")):
         path = os.path.join(base, f"{kind}-{source_hash()}")
         try:

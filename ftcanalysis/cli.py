@@ -50,7 +50,10 @@ def _add_analysis(p):
 
 
 def _parser():
+    from . import __version__
+
     parser = _Parser(prog="ftc", description="Analyse fault-tolerant quadcopter controllers.")
+    parser.add_argument("--version", action="version", version=f"ftc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("report", help="the whole paper study as one self-contained HTML page")

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -137,3 +138,24 @@ def test_scenario_file_with_base_and_overrides(tmp_path, capsys):
     assert main(["compare", "--scenario", str(child), "--controllers", "smc", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["scenario"] == "child" and doc["runs"][0]["t_end"] == pytest.approx(2.0)
+
+
+def test_version_and_module_entry_point(capsys):
+    import ftcanalysis
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"ftc {ftcanalysis.__version__}"
+    out = subprocess.run([sys.executable, "-m", "ftcanalysis", "scenarios", "--json"],
+                         capture_output=True, text=True, check=True).stdout
+    assert [s["name"] for s in json.loads(out)] == builtin_names()
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="XDG_CACHE_HOME is the Linux convention")
+def test_cache_follows_xdg_cache_home(tmp_path):
+    """Without FTC_CACHE_DIR the cache is in the platform's cache folder (XDG on Linux)."""
+    code = "from ftcanalysis._cache import cache_dir; print(cache_dir('probe'))"
+    env = {k: v for k, v in os.environ.items() if k != "FTC_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out.startswith(str(tmp_path / "ftcanalysis" / "probe-"))

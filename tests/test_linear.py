@@ -205,3 +205,18 @@ def test_peak_sensitivity_of_the_x_cascade_by_hand():
     L = ((g.kd * jw ** 2 + g.kp * jw + g.ki) / jw * f.omega ** 2
          / (jw ** 2 + 2 * f.zeta * f.omega * jw + f.omega ** 2) / (jw * (jw + a)))
     assert m["peak_sensitivity"] == pytest.approx(np.max(np.abs(1 / (1 + L))), rel=1e-4)
+
+
+def test_python_control_objects_carry_names(analysis):
+    """Every system of the analysis is named, with named signals (bode_plot legends read)."""
+    lin = analysis.linearization
+    assert lin.name == "hover"
+    assert lin.input_labels == ["u1", "u2", "u3", "u4", "d1", "d2", "d3", "d4", "d5", "d6"]
+    assert lin.state_labels[:4] == ["x", "y", "z", "roll"]
+    L = analysis.loops["x"]["ndo-smc"]
+    assert (L.name, L.input_labels, L.output_labels) == ("loop_x_ndo_smc", ["u"], ["L"])
+    cl = analysis.closed_loops["roll"]["pid"]
+    assert cl.name == "closed_loop_roll_pid" and cl.output_labels == ["q", "e"]
+    G = analysis.observers["attitude"]
+    assert (G.name, G.input_labels, G.output_labels) == ("observer_attitude", ["D"], ["Dhat"])
+    assert analysis.plants["z"].name == "plant_z"

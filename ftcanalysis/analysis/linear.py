@@ -31,7 +31,7 @@ import numpy as np
 
 from ..controllers import controller_names, get_controller
 from ..model.dynamics import channel_drag
-from ..model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE
+from ..model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from ..observers import sign_coefficient
 from .hover import hover_disturbance
 
@@ -70,15 +70,21 @@ def hover_plant(vehicle):
     def update(t, x, u, params):
         return rhs(x[None, :], u[None, :4], u[None, 4:], vehicle)[0]
 
-    return ct.nlsys(update, None, states=N_STATES, inputs=["u1", "u2", "u3", "u4"]
-                    + [f"d{i}" for i in range(1, 7)], outputs=N_STATES, name="quadcopter")
+    return ct.nlsys(update, None, states=list(STATE_NAMES), inputs=list(INPUT_NAMES)
+                    + [f"d{i}" for i in range(1, 7)], outputs=list(STATE_NAMES),
+                    name="quadcopter")
 
 
 def linearize_hover(vehicle):
-    """``StateSpace`` of the model linearised at hover (u1 = m g, level, at rest)."""
+    """``StateSpace`` of the model linearised at hover (u1 = m g, level, at rest).
+
+    Named ``hover``, with the plant's signal names: inputs u1..u4, d1..d6; states and outputs
+    x .. yaw_rate.
+    """
     ueq = np.zeros(10)
     ueq[0] = vehicle.mass * vehicle.g
-    return _ct().linearize(hover_plant(vehicle), np.zeros(N_STATES), ueq)
+    return _ct().linearize(hover_plant(vehicle), np.zeros(N_STATES), ueq, copy_names=True,
+                           name="hover")
 
 
 def channel_plant(lin, ch, command_filter, vehicle):
@@ -144,14 +150,16 @@ def controller(ch, name, scenario):
     return _ss(law, ["q", "v"], "U", f"{name.replace('-', '_')}_{ch}")
 
 
-def loop(plant, ctrl):
-    """Loop transfer function broken at the plant input, ``L = -K P_u`` (SISO ``StateSpace``)."""
+def loop(plant, ctrl, name="loop"):
+    """Loop transfer function broken at the plant input, ``L = -K P_u`` (SISO ``StateSpace``,
+    input ``u``, output ``L``)."""
     ct = _ct()
     KP = ct.interconnect([plant, ctrl], inputs=["u"], outputs=["U"], check_unused=False)
-    return -KP
+    L = -KP
+    return ct.ss(L.A, L.B, L.C, L.D, inputs=["u"], outputs=["L"], name=name)
 
 
-def closed_loop(plant, ctrl, rho=1.0):
+def closed_loop(plant, ctrl, rho=1.0, name="closed_loop"):
     """Closed loop with actuator effectiveness ``rho``: input d, outputs q and the error e = -q."""
     ct = _ct()
     act = ct.ss([], np.zeros((0, 1)), np.zeros((1, 0)), [[rho]], inputs=["U"], outputs=["u"],
@@ -159,7 +167,7 @@ def closed_loop(plant, ctrl, rho=1.0):
     neg = ct.ss([], np.zeros((0, 1)), np.zeros((1, 0)), [[-1.0]], inputs=["q"], outputs=["e"],
                 name="error")
     return ct.interconnect([plant, ctrl, act, neg], inputs=["d"], outputs=["q", "e"],
-                           check_unused=False)
+                           check_unused=False, name=name)
 
 
 def _rho_min(plant, ctrl):
@@ -238,7 +246,14 @@ def cascade_rho_min(ch, name, scenario):
 
 
 def loop_margins(L, plant, ctrl):
-    """Margins of a loop (dict of floats; ``inf`` / ``nan`` where one does not exist)."""
+    """Margins of a loop (dict of floats; ``inf`` / ``nan`` where one does not exist).
+
+    ``gain_margin`` is the smallest gain margin above 1 (``inf`` when the loop tolerates any
+    gain increase) and ``gain_margin_lower`` the largest one below 1 (0 when any decrease is
+    tolerated). python-control's ``margin`` / ``stability_margins`` return one of them, the one
+    nearest to 1 on a log scale (for most loops here the lower one); ``rho_min`` equals
+    ``gain_margin_lower``.
+    """
     import warnings
 
     ct = _ct()
@@ -278,10 +293,12 @@ def loop_margins(L, plant, ctrl):
     }
 
 
-def observer_tf(gains, sign="stable"):
-    """``Dhat / D`` of the linearised observer, a python-control ``TransferFunction``."""
+def observer_tf(gains, sign="stable", name="observer"):
+    """``Dhat / D`` of the linearised observer, a python-control ``TransferFunction`` (input
+    ``D``, output ``Dhat``)."""
     k = gains.R * gains.a1 * gains.w1
-    return _ct().tf([k], [1.0, -sign_coefficient(sign) * gains.R * gains.a2 * gains.w2, k])
+    return _ct().tf([k], [1.0, -sign_coefficient(sign) * gains.R * gains.a2 * gains.w2, k],
+                    inputs="D", outputs="Dhat", name=name)
 
 
 def bode(system, omega):
@@ -394,8 +411,9 @@ def linear_analysis(scenario, controllers=None):
             if K is None:
                 loops_doc[ch][name] = {"linear_model": False, "note": NO_LINEAR_MODEL}
                 continue
-            L = loop(plant, K)
-            cl = closed_loop(plant, K)
+            label = name.replace("-", "_")
+            L = loop(plant, K, name=f"loop_{ch}_{label}")
+            cl = closed_loop(plant, K, name=f"closed_loop_{ch}_{label}")
             out.controllers[ch][name], out.loops[ch][name] = K, L
             out.closed_loops[ch][name] = cl
             doc = {"linear_model": True, **loop_margins(L, plant, K)}
@@ -411,7 +429,7 @@ def linear_analysis(scenario, controllers=None):
     obs_doc = {}
     for loop_name, gains, chans in (("position", obs.position, CHANNELS[:3]),
                                     ("attitude", obs.attitude, CHANNELS[3:])):
-        G = observer_tf(gains, obs.sign)
+        G = observer_tf(gains, obs.sign, name=f"observer_{loop_name}")
         out.observers[loop_name] = G
         poles = sorted(G.poles(), key=lambda p: -p.real)
         stable = all(p.real < 0 for p in poles)

@@ -1,0 +1,5 @@
+"""``python -m ftcanalysis ...`` is ``ftc ...``."""
+
+from .cli import run
+
+run()
