@@ -12,6 +12,9 @@ from ._output import dumps
 
 __all__ = ["main", "run"]
 
+#: Largest --trace-every (anything above the longest run records its first instant only).
+MAX_TRACE_EVERY = 10**9
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
@@ -247,8 +250,9 @@ def _cmd_simulate(args):
     from .controllers import get_controller
 
     get_controller(args.controller, "--controller")
-    if args.trace_every < 1:
-        raise ConfigError([f"--trace-every: must be >= 1 (got {args.trace_every})"])
+    if not 1 <= args.trace_every <= MAX_TRACE_EVERY:
+        raise ConfigError([f"--trace-every: must be within [1, {MAX_TRACE_EVERY}] "
+                           f"(got {args.trace_every})"])
     scenario = load_scenario(args.scenario, args.overrides)
     if args.out:
         from ._output import SIMULATE_FILES, check_out_dir

@@ -61,7 +61,7 @@ class Scenario:
     duration: float = param(40.0, "s", "simulated time", gt=0)
     dt: float = param(0.001, "s", "integration and control period", gt=0)
     transient: float = param(10.0, "s", "start of the steady part of the metrics", ge=0)
-    seed: int = param(0, "", "seed of random disturbances", ge=0)
+    seed: int = param(0, "", "seed of random disturbances", ge=0, le=2**63 - 1)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
     faults: FaultSpec = field(default_factory=FaultSpec)
@@ -274,9 +274,9 @@ def _cross_check(s):
     if s.dt > s.duration / 10:
         problems.append(("dt", f"must be at most duration / 10 = {s.duration / 10:g} "
                                f"(got {s.dt:g})"))
-    elif s.n_steps > MAX_STEPS:
+    elif s.duration / s.dt > MAX_STEPS:     # a float: dt = 5e-324 gives inf, not an error
         problems.append(("dt", f"duration / dt must be at most {MAX_STEPS} steps "
-                               f"(got {s.n_steps})"))
+                               f"(got {s.duration / s.dt:.4g})"))
     if s.control.rate > 0.0:
         steps = 1.0 / (s.control.rate * s.dt)
         if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:

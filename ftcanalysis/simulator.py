@@ -204,8 +204,8 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
         raise ValueError(f"got {len(controllers)} controllers for {n} scenarios")
     for name in dict.fromkeys(controllers):
         get_controller(name)
-    if int(trace_every) < 1:
-        raise ValueError("trace_every must be >= 1")
+    if not 1 <= int(trace_every) < 2**63:
+        raise ValueError("trace_every must be within [1, 2**63)")
     trace_every = int(trace_every)
     if traces is None:
         traces = n <= AUTO_TRACE_RUNS

@@ -192,3 +192,33 @@ def test_cache_folders_of_old_sources_are_pruned(tmp_path, monkeypatch):
     current = _cache.cache_dir("check")
     assert Path(current).name == f"check-{_cache.source_hash()}"
     assert not stale.exists() and recent.exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set", "dt=5e-324"],
+     "dt: duration / dt must be at most 20000000 steps (got inf)"),
+    (["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
+      "duration=1e300"], "duration / dt must be at most"),
+    (["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--out", "OUT",
+      "--trace-every", "99999999999999999999"], "--trace-every: must be within [1, 1000000000]"),
+])
+def test_numeric_extremes_of_the_command_line_exit_2(argv, message, tmp_path, capsys):
+    """Each of these raised a traceback (OverflowError, numba TypingError) before."""
+    argv = [str(tmp_path / "out") if a == "OUT" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_huge_sweep_seed_is_refused_before_any_run(tmp_path, capsys):
+    """It overflowed SQLite's integers after the runs, leaving a store that blocked the next run;
+    a scenario's own seed is bounded likewise (it becomes a sweep's seed)."""
+    path = tmp_path / "s.toml"
+    path.write_text('name = "s"\nseed = 99999999999999999999\n[axes]\n"faults.rho[1]" = [1.0]\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "seed: must be within [0, 4611686018427387904]" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    assert main(["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
+                 "seed=99999999999999999999"]) == 2
+    assert "seed: must be within [0, 9.22337e+18]" in capsys.readouterr().err

@@ -1,7 +1,9 @@
 """``ftc sweep``: validation, the store, resume after SIGKILL, executors, crashed workers."""
 
 import csv
+import json
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -256,3 +258,32 @@ def test_summary_statistics_against_numpy_and_scipy(tmp_path):
         lo, hi = stats.t.interval(0.95, len(seeds) - 1, loc=np.mean(per_seed),
                                   scale=stats.sem(per_seed))
         assert doc["rmse_mean_ci95"] == pytest.approx([lo, hi], rel=1e-9)
+
+
+@pytest.mark.parametrize("axes", [
+    '"faults.rho[1]" = [0.05, 1.0]\n"faults.rho[01]" = [1.0]\n',
+    '"faults.rho" = [[1.0, 1.0, 1.0, 1.0]]\n"faults.rho[1]" = [0.05]\n',
+    '"faults.rho[1]" = [0.05]\n"faults" = [{ rho = [1.0, 1.0, 1.0, 1.0] }]\n',
+])
+def test_overlapping_axes_exit_2_naming_both(axes, tmp_path, capsys):
+    """Two axes that set the same value: the later one used to win silently (results.csv then
+    reported rho2 = 0.05 with the RMSE of rho2 = 1)."""
+    path = tmp_path / "o.toml"
+    path.write_text(f'name = "o"\nbase = "paper-fault-accel"\n[axes]\n{axes}')
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sets what axes." in err[0] and not out.exists()
+    first, second = re.findall(r'^"([^"]+)"', axes, flags=re.M)
+    assert f"axes.{second}" in err[0] and f"axes.{first}" in err[0]
+
+
+@pytest.mark.parametrize("name", ["/some/folder", "../../../escaped", "a/b", "..", " x"])
+def test_sweep_names_are_never_paths(name, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "n.toml"
+    path.write_text(f'name = {json.dumps(name)}\n[axes]\n"faults.rho[1]" = [1.0]\n')
+    assert main(["sweep", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "name: must be a plain name" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["n.toml"]

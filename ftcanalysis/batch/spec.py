@@ -12,6 +12,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +32,10 @@ from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 __all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS"]
 
 AXIS_FORMS = ("linspace", "logspace", "values")
+_SLUG = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 MAX_RUNS = 5_000_000
+#: Largest seed (the store keeps seeds as SQLite integers; a sweep adds up to ``seeds``).
+MAX_SEED = 2**62
 _TOP = {"name": str, "description": str, "base": str, "controllers": list, "plugins": list,
         "failure_threshold": float, "seeds": int, "seed": int, "samples": int,
         "sample_seed": int, "set": dict, "axes": dict}
@@ -102,6 +106,21 @@ def case_table(base, axis_keys, values, seed):
         set_key(data, parse_key(key), value)
     data["seed"] = seed
     return data
+
+
+def _overlapping_axes(source, axes):
+    """Axes that set the same value: equal keys after normalising indices (``rho[01]`` is
+    ``rho[1]``), or one key inside the other (``faults.rho`` and ``faults.rho[1]``). The later
+    axis would silently win over the earlier one."""
+    problems = []
+    tokens = [(key, parse_key(key)) for key, _ in axes]
+    for i, (a, ta) in enumerate(tokens):
+        for b, tb in tokens[:i]:
+            n = min(len(ta), len(tb))
+            if ta[:n] == tb[:n]:
+                problems.append(_problem(source, f"axes.{a}", f"sets what axes.{b} sets "
+                                         "(the same key, or one inside the other): keep one"))
+    return problems
 
 
 def _problem(source, key, message):
@@ -202,14 +221,20 @@ def load_sweep(path):
     problems = _check_top(source, data)
     if "name" not in data:
         problems.append(_problem(source, "name", "missing required key"))
+    elif isinstance(data["name"], str) and (not _SLUG.match(data["name"])
+                                            or data["name"] in (".", "..")):
+        # the name is the default output folder (reports/sweeps/NAME): never a path
+        problems.append(_problem(source, "name", "must be a plain name of letters, digits, "
+                                 f"'.', '_' and '-' (got {format_value(data['name'])})"))
     if problems:
         raise ConfigError(problems)
     for key in ("seeds", "samples"):
         if key in data and data[key] < 1:
             problems.append(_problem(source, key, f"must be >= 1 (got {data[key]})"))
     for key in ("seed", "sample_seed"):
-        if key in data and data[key] < 0:
-            problems.append(_problem(source, key, f"must be >= 0 (got {data[key]})"))
+        if key in data and not 0 <= data[key] <= MAX_SEED:
+            problems.append(_problem(source, key, f"must be within [0, {MAX_SEED}] "
+                                     f"(got {data[key]})"))
     if data.get("failure_threshold", 1.0) <= 0:
         problems.append(_problem(source, "failure_threshold",
                                  f"must be > 0 (got {data['failure_threshold']})"))
@@ -291,6 +316,7 @@ def load_sweep(path):
                 problems.append(_problem(source, f"axes.{key}", f"{k}: {m}"))
                 break
         axes.append((key, values))
+    problems += _overlapping_axes(source, axes)
     if problems:
         raise ConfigError(problems)
 
