@@ -130,6 +130,22 @@ def _parser():
     return parser
 
 
+class _EscapedOutput:
+    """A text stream that shows control and formatting characters as escapes (``\\x1b``),
+    so that user strings printed in tables cannot clear the screen, set the window title or
+    reorder the line; newlines pass."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        return self._stream.write("".join(c if c.isprintable() or c == "\n" else
+                                          repr(c)[1:-1] for c in text))
+
+    def flush(self):
+        self._stream.flush()
+
+
 def _fail(problems):
     for line in problems:
         # one line per problem, whatever characters the input held
@@ -479,6 +495,10 @@ def main(argv=None):
         signal.signal(signal.SIGTERM, _interrupt)
     except ValueError:          # not the main thread (embedded use): leave it alone
         previous = None
+    human = not getattr(args, "json", False) and getattr(args, "format", "table") == "table"
+    stdout = sys.stdout
+    if human:                     # JSON escapes by itself; CSV is data, written as it is
+        sys.stdout = _EscapedOutput(stdout)
     try:
         _load_plugins(args)
         return _COMMANDS[args.command](args)
@@ -490,6 +510,7 @@ def main(argv=None):
               file=sys.stderr)
         return 130
     finally:
+        sys.stdout = stdout
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

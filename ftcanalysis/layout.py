@@ -50,7 +50,7 @@ class Layout:
         self.at = types.ModuleType("ftcanalysis.layout.at")
         for i, n in enumerate(names):
             setattr(self.at, n, i)
-        self._fields = None     # (attribute path, converter) per slot, for layouts of dataclasses
+        self._converters = None     # per slot, for layouts of dataclasses (Layout.of)
 
     def __len__(self):
         return self.size
@@ -69,8 +69,8 @@ class Layout:
 
     def __add__(self, other):
         out = Layout(self.names + tuple(other.names))
-        if self._fields is not None and other._fields is not None:
-            out._fields = self._fields + other._fields
+        if self._converters is not None and other._converters is not None:
+            out._converters = self._converters + other._converters
         return out
 
     def __eq__(self, other):
@@ -94,12 +94,12 @@ class Layout:
         ``<field>_1 .. <field>_N``; booleans pack as 0 / 1 and strings with ``choices`` as the
         index of the choice.
         """
-        names, fields = [], []
-        for path, name, convert in _flatten(datacls, ()):
+        names, converters = [], []
+        for name, convert in _flatten(datacls, ()):
             names.append(prefix + name)
-            fields.append((path, convert))
+            converters.append(convert)
         out = cls(names)
-        out._fields = tuple(fields)
+        out._converters = tuple(converters)
         return out
 
     def pack(self, *instances):
@@ -107,13 +107,13 @@ class Layout:
 
         Pass one instance per dataclass the layout was built from, in the same order.
         """
-        if self._fields is None:
+        if self._converters is None:
             raise TypeError("pack needs a layout built with Layout.of")
         out = np.empty(self.size)
         values = _values_of(instances)
         if len(values) != self.size:
             raise ValueError(f"expected values for {self.size} slots, got {len(values)}")
-        for i, ((_, convert), value) in enumerate(zip(self._fields, values)):
+        for i, (convert, value) in enumerate(zip(self._converters, values)):
             out[i] = convert(value)
         return out
 
@@ -154,6 +154,6 @@ def _flatten(datacls, path):
             if length is None:
                 raise TypeError(f"{datacls.__name__}.{f.name}: a packed tuple needs a length")
             for i in range(length):
-                yield path + (f.name, i), f"{name}_{i + 1}", _converter(elem, f.metadata)
+                yield f"{name}_{i + 1}", _converter(elem, f.metadata)
         else:
-            yield path + (f.name,), name, _converter(tp, f.metadata)
+            yield name, _converter(tp, f.metadata)

@@ -1,5 +1,6 @@
 """Extreme but valid scenarios, interrupts, output folders, determinism of the store."""
 
+import csv
 import json
 import os
 import signal
@@ -222,3 +223,36 @@ def test_huge_sweep_seed_is_refused_before_any_run(tmp_path, capsys):
     assert main(["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
                  "seed=99999999999999999999"]) == 2
     assert "seed: must be within [0, 9.22337e+18]" in capsys.readouterr().err
+
+
+def test_user_strings_cannot_drive_the_terminal(tmp_path, capsys):
+    """A scenario name with ESC[2J (clear screen), an OSC title sequence and an RTL override
+    used to reach the terminal raw."""
+    path = tmp_path / "evil.toml"
+    path.write_text('name = "a\\u001b[2Jb"\ndescription = "\\u001b]0;title\\u0007 \\u202eevil"\n'
+                    "duration = 1.0\n")
+    assert main(["compare", "--scenario", str(path), "--controllers", "pid"]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\u202e" not in out and "\x07" not in out
+    assert "a\\x1b[2Jb" in out and "\\u202eevil" in out
+    assert main(["compare", "--scenario", str(path), "--controllers", "pid", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["scenario"] == "a\x1b[2Jb"   # JSON: exact
+
+
+def test_formula_cells_are_neutralised_in_results_csv(tmp_path, capsys):
+    """String axis values that a spreadsheet would run (OWASP CSV injection)."""
+    path = tmp_path / "csv.toml"
+    path.write_text('name = "csv"\ncontrollers = ["pid"]\n[set]\nduration = 1.0\n[axes]\n'
+                    '"description" = ["=HYPERLINK(\\"http://x\\")", "+cmd|\' /C calc\'!A0", '
+                    '"@SUM(1)", "-2+3", "plain"]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--executor", "local",
+                 "--format", "json"]) == 0
+    capsys.readouterr()
+    with open(out / "results.csv", newline="") as fh:
+        cells = [row["description"] for row in csv.DictReader(fh)]
+    assert cells == ["'=HYPERLINK(\"http://x\")", "'+cmd|' /C calc'!A0", "'@SUM(1)", "'-2+3",
+                     "plain"]
+    # numbers keep their sign
+    with open(out / "results.csv", newline="") as fh:
+        assert all(not r["t_end"].startswith("'") for r in csv.DictReader(fh))

@@ -23,6 +23,14 @@ def _column(key):
     return '"' + key.replace('"', '""') + '"'
 
 
+def _csv_safe(value):
+    """A string cell that a spreadsheet would run as a formula gets a leading apostrophe (the
+    OWASP rule for CSV injection); numbers are written as they are."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value
+
+
 def store_columns(spec):
     """The columns of a sweep's results, declared once, in row order.
 
@@ -118,9 +126,9 @@ class ResultStore:
         t_end, flat metrics (:func:`store_columns`; empty cells where a value is missing)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow([name for name, _, _ in self._declared])
+        w.writerow([_csv_safe(name) for name, _, _ in self._declared])
         for r in rows:
-            w.writerow(["" if v is None else v for v in r])
+            w.writerow(["" if v is None else _csv_safe(v) for v in r])
         return buf.getvalue()
 
     def close(self):
