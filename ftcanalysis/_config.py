@@ -15,7 +15,7 @@ import re
 import typing
 
 __all__ = ["ConfigError", "check", "build", "to_dict", "merge", "parse_key", "set_key",
-           "format_value", "line_safe", "to_toml"]
+           "format_value", "line_safe", "to_toml", "describe_keys"]
 
 
 class ConfigError(Exception):
@@ -312,3 +312,44 @@ def to_toml(data, prefix=""):
         for item in items:
             out += ("\n\n" if out else "") + f"[[{name}]]\n" + to_toml(item, name + ".")
     return out
+
+
+def describe_keys(cls, where=""):
+    """Every key of a dataclass schema: dicts with ``key``, ``type``, ``unit``, ``default``,
+    ``range`` and ``description``. Tables of dataclasses are walked (``trajectory.radius``),
+    arrays of tables appear as ``disturbances[].channel``, and a type with ``config_keys(where)``
+    lists its own keys (the registered controllers)."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        key, tp = _key(f), hints[f.name]
+        path = _join(where, key)
+        if hasattr(tp, "config_keys"):
+            out += tp.config_keys(path)
+        elif dataclasses.is_dataclass(tp):
+            out += describe_keys(tp, path)
+        elif typing.get_origin(tp) is tuple and dataclasses.is_dataclass(typing.get_args(tp)[0]):
+            out += describe_keys(typing.get_args(tp)[0], path + "[]")
+        else:
+            out.append(_describe(f, tp, path))
+    return out
+
+
+def _describe(f, tp, path):
+    meta = f.metadata
+    if typing.get_origin(tp) is tuple:
+        elem = typing.get_args(tp)[0]
+        kind = f"array of {meta.get('length', '')} {elem.__name__}".replace("  ", " ")
+    else:
+        kind = tp.__name__
+    default = f.default if f.default is not dataclasses.MISSING else None
+    if isinstance(default, tuple):
+        default = list(default)
+    rules = [f"{sym} {meta[k]:g}" for k, sym in (("ge", ">="), ("gt", ">"), ("le", "<="),
+                                                 ("lt", "<")) if k in meta]
+    if meta.get("choices"):
+        rules.append(" | ".join(meta["choices"]))
+    if meta.get("required"):
+        rules.append("required")
+    return {"key": path, "type": kind, "unit": meta.get("unit", ""), "default": default,
+            "range": ", ".join(rules), "description": meta.get("doc", "")}

@@ -8,6 +8,7 @@ Heavy modules (numba kernels) are imported only by the commands that need them.
 import argparse
 import sys
 
+from ._config import line_safe
 from ._output import dumps
 
 __all__ = ["main", "run"]
@@ -127,6 +128,15 @@ def _parser():
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
+    p.add_argument("--show", metavar="S",
+                   help="print a scenario (built-in name or file) fully resolved, as TOML")
+    _add_plugin(p)
+
+    p = sub.add_parser("keys", help="every scenario key with its type, unit, default and range")
+    p.add_argument("prefix", nargs="?", default="",
+                   help="only the keys that start with this (e.g. controllers.pid)")
+    p.add_argument("--json", action="store_true", help="print the list as JSON")
+    _add_plugin(p)
     return parser
 
 
@@ -236,12 +246,34 @@ def _print_runs(runs, title):
 def _cmd_scenarios(args):
     from .scenarios import BUILTINS
 
+    if args.show:
+        from ._config import to_toml
+        from .scenarios import load_scenario
+
+        print(to_toml(load_scenario(args.show).to_dict()))
+        return 0
     if args.json:
         print(dumps([{"name": k, "description": v[0]} for k, v in BUILTINS.items()]), end="")
     else:
         width = max(map(len, BUILTINS))
         for name, (description, _) in BUILTINS.items():
             print(f"{name.ljust(width)}  {description}")
+    return 0
+
+
+def _cmd_keys(args):
+    from ._config import ConfigError, describe_keys
+    from .scenarios import Scenario
+
+    rows = [r for r in describe_keys(Scenario) if r["key"].startswith(args.prefix)]
+    if not rows:
+        raise ConfigError([f"keys: {line_safe(args.prefix)}: no key starts with this"])
+    if args.json:
+        print(dumps(rows), end="")
+        return 0
+    table = [[r["key"], r["type"], r["unit"] or "-", "-" if r["default"] is None
+              else str(r["default"]), r["range"] or "-", r["description"]] for r in rows]
+    print(_table(["key", "type", "unit", "default", "range", "description"], table))
     return 0
 
 
@@ -469,7 +501,7 @@ def _cmd_sweep(args):
 
 _COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate,
              "compare": _cmd_compare, "check": _cmd_check, "linear": _cmd_linear,
-             "scenarios": _cmd_scenarios, "controllers": _cmd_controllers}
+             "scenarios": _cmd_scenarios, "controllers": _cmd_controllers, "keys": _cmd_keys}
 
 
 def _interrupt(signum, frame):

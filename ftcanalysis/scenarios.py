@@ -59,7 +59,8 @@ class Scenario:
     name: str = param("paper-nominal", "", "scenario name", required=True)
     description: str = param("", "", "one-line description")
     duration: float = param(40.0, "s", "simulated time", gt=0)
-    dt: float = param(0.001, "s", "integration and control period", gt=0)
+    dt: float = param(0.001, "s", "integration step (and control period unless control.rate)",
+                      gt=0)
     transient: float = param(10.0, "s", "start of the steady part of the metrics", ge=0)
     seed: int = param(0, "", "seed of random disturbances", ge=0, le=2**63 - 1)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -82,7 +83,7 @@ class Scenario:
         """Integration steps per control period (1 unless ``control.rate`` is set)."""
         if self.control.rate == 0.0:
             return 1
-        return max(1, int(round(1.0 / (self.control.rate * self.dt))))
+        return max(1, int(round(1.0 / self.control.rate / self.dt)))
 
     @property
     def scaled_disturbances(self):
@@ -278,8 +279,11 @@ def _cross_check(s):
         problems.append(("dt", f"duration / dt must be at most {MAX_STEPS} steps "
                                f"(got {s.duration / s.dt:.4g})"))
     if s.control.rate > 0.0:
-        steps = 1.0 / (s.control.rate * s.dt)
-        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
+        steps = 1.0 / s.control.rate / s.dt     # (rate * dt can underflow to 0)
+        if not math.isfinite(steps) or steps > s.duration / s.dt * (1 + 1e-9):
+            problems.append(("control.rate", f"must be at least 1 / duration = "
+                                             f"{1 / s.duration:g} Hz (got {s.control.rate:g} Hz)"))
+        elif steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
             problems.append(("control.rate", f"must make the control period 1 / rate a whole "
                                              f"number of steps dt = {s.dt:g} s, at most "
                                              f"1 / dt = {1 / s.dt:g} Hz (got {s.control.rate:g}"

@@ -159,3 +159,37 @@ def test_cache_follows_xdg_cache_home(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out.startswith(str(tmp_path / "ftcanalysis" / "probe-"))
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_scenarios_show_round_trips(name, tmp_path, capsys):
+    """What ``ftc scenarios --show`` prints loads back as the same scenario."""
+    from ftcanalysis.scenarios import load_scenario
+
+    assert main(["scenarios", "--show", name]) == 0
+    path = tmp_path / "shown.toml"
+    path.write_text(capsys.readouterr().out)
+    assert load_scenario(str(path)).to_dict() == load_scenario(name).to_dict()
+
+
+def test_keys_lists_every_key_and_each_one_is_settable(capsys):
+    from ftcanalysis._config import _toml_value
+    from ftcanalysis.scenarios import load_scenario
+
+    assert main(["keys", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    keys = {r["key"]: r for r in rows}
+    assert keys["faults.rho"]["range"] == ">= 0, <= 1" and keys["dt"]["unit"] == "s"
+    assert keys["control.rate"]["unit"] == "Hz"
+    assert "controllers.ndo-smc.observer.attitude.R" in keys
+    assert keys["controllers.pid.position.kp"]["default"] == 4.0
+    assert "disturbances[].channel" in keys
+    for key, row in keys.items():
+        if "[]" in key or key == "name":
+            continue
+        value = row["default"]
+        load_scenario("paper-nominal", [f"{key}={_toml_value(value)}"])
+    assert main(["keys", "controllers.pid"]) == 0
+    out = capsys.readouterr().out
+    assert "controllers.pid.attitude.i_limit" in out and "controllers.smc" not in out
+    assert main(["keys", "nonsense"]) == 2

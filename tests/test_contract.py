@@ -368,3 +368,11 @@ def test_metrics_of_a_plugin_run_are_the_standard_document():
 
     assert r.trace_names == TRACE_NAMES
     assert np.all(np.isnan(r.trace(0)["Dhat_x"])) and np.all(np.isfinite(r.trace(0)["D_x"]))
+
+
+@pytest.mark.parametrize("rate", ["5e-324", "0.001"])
+def test_control_rate_slower_than_the_run_is_refused(rate, capsys):
+    code = main(["simulate", "--scenario", "paper-nominal", "--controller", "pid",
+                 "--set", f"control.rate={rate}"])
+    err = capsys.readouterr().err
+    assert code == 2 and "control.rate: must be at least 1 / duration = 0.025 Hz" in err

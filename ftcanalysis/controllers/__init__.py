@@ -250,6 +250,14 @@ class ControllerTable(Mapping):
         """The table from validated TOML data."""
         return cls({name: build(CONTROLLERS[name].Params, table) for name, table in data.items()})
 
+    @classmethod
+    def config_keys(cls, where):
+        """The keys of every registered controller's table (for ``ftc keys``)."""
+        from .._config import describe_keys
+
+        return [row for name in controller_names()
+                for row in describe_keys(CONTROLLERS[name].Params, f"{where}.{name}")]
+
     def config_dict(self):
         """TOML-shaped dict of every entry."""
         return {name: to_dict(self[name]) for name in self}
