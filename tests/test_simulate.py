@@ -121,7 +121,9 @@ def test_printed_observer_sign_is_reported_as_diverged(scenario):
     s = load_scenario(scenario, ["controllers.ndo-smc.observer.sign='printed'"])
     r = compare(s, ["smc", "ndo-smc"], traces=False)
     assert r.status[1] != "ok" and r.t_end[1] < s.duration
-    assert r.status[0] == "ok" if scenario == "paper-nominal" else True
+    # plain SMC, the same law without the observer, flies both (SMC on paper-fault-printed is
+    # SMC on paper-fault-accel)
+    assert r.status[0] == "ok" and r.t_end[0] == s.duration
     assert np.isfinite(r.metrics["rmse_x"][1])   # metrics up to the divergence
 
 

@@ -16,14 +16,14 @@ A cascade controller's state starts with :data:`FILTER_STATE`, its parameters wi
 import functools
 
 from .._jit import njit
-from ..components import REQUIRED_OUTPUTS, Layout
+from ..components import REQUIRED_OUTPUTS, Controller, Layout
 from ..model.state import CHANNELS
 from ..params import CommandFilter
 from ..trajectory import REFERENCE
 from .allocation import filter_output, filter_update
 
 __all__ = ["FILTER_STATE", "FILTER_PARAMS", "CASCADE_OUTPUTS", "attitude_references",
-           "cascade_layout"]
+           "cascade_layout", "CascadeController"]
 
 #: Command-filter state: whether the filter has started, then value and rate of roll and pitch.
 FILTER_STATE = Layout(("started", "roll_f", "roll_f_rate", "pitch_f", "pitch_f_rate"))
@@ -40,6 +40,18 @@ _R = REFERENCE.at
 def cascade_layout(params_cls):
     """Parameter layout of a cascade controller: the command filter, then ``params_cls``."""
     return FILTER_PARAMS + Layout.of(params_cls)
+
+
+class CascadeController(Controller):
+    """A controller on this cascade: its gains vector is the command filter, then ``Params``."""
+
+    @classmethod
+    def layout(cls):
+        return cascade_layout(cls.Params)
+
+    @classmethod
+    def pack(cls, scenario):
+        return cls.layout().pack(scenario.command_filter, cls.params(scenario))
 
 
 @njit(inline="always")

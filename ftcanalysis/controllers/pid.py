@@ -12,13 +12,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import njit
-from ..components import Controller, Layout, LinearLaw
+from ..components import Layout, LinearLaw
 from ..model.dynamics import VEHICLE
 from ..model.state import CHANNELS, STATE
 from ..params import PID_ATTITUDE_DEFAULT, PIDGains
 from ..trajectory import REFERENCE
 from .allocation import allocate
-from .cascade import CASCADE_OUTPUTS, FILTER_STATE, attitude_references, cascade_layout
+from .cascade import (
+    CASCADE_OUTPUTS,
+    FILTER_STATE,
+    CascadeController,
+    attitude_references,
+    cascade_layout,
+)
 
 __all__ = ["PID", "PIDSpec", "pid_law"]
 
@@ -84,7 +90,7 @@ def _attitude_channel(j, value, rate, acc, y, cs, p, veh, out, dt):
     out[_O.roll_cmd + j] = value
 
 
-class PID(Controller):
+class PID(CascadeController):
     """Cascade PID (the paper's unspecified baseline, with the toolkit's documented gains)."""
 
     name = "pid"
@@ -93,14 +99,6 @@ class PID(Controller):
     state = _STATE
     outputs = CASCADE_OUTPUTS
     step = pid_step
-
-    @classmethod
-    def layout(cls):
-        return _PARAMS
-
-    @classmethod
-    def pack(cls, scenario):
-        return _PARAMS.pack(scenario.command_filter, cls.params(scenario))
 
     @classmethod
     def _gains(cls, scenario, ch):

@@ -21,14 +21,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import njit
-from ..components import Controller, Layout, LinearLaw
+from ..components import Layout, LinearLaw
 from ..model.dynamics import VEHICLE, channel_drag, drift_terms
 from ..model.state import CHANNELS, STATE
 from ..observers import ObserverSpec, ndo_update, reachable_range, sign_coefficient
 from ..params import SMCAttitudeGains, SMCPositionGains, param
 from ..trajectory import REFERENCE
 from .allocation import allocate
-from .cascade import CASCADE_OUTPUTS, FILTER_STATE, attitude_references, cascade_layout
+from .cascade import (
+    CASCADE_OUTPUTS,
+    FILTER_STATE,
+    CascadeController,
+    attitude_references,
+    cascade_layout,
+)
 
 __all__ = ["SWITCHING", "SMC", "NDOSMC", "SMCSpec", "NDOSMCSpec", "switch", "position_law",
            "attitude_law"]
@@ -186,7 +192,7 @@ def ndo_smc_step(t, y, ref, cs, p, veh, dt, out):
     _observe(5, f[5], y, cs, p, out, sigma, dt)
 
 
-class SMC(Controller):
+class SMC(CascadeController):
     """Sliding-mode control without the observer."""
 
     name = "smc"
@@ -195,14 +201,6 @@ class SMC(Controller):
     state = _SMC_STATE
     outputs = _SMC_OUTPUTS
     step = smc_step
-
-    @classmethod
-    def layout(cls):
-        return cascade_layout(cls.Params)
-
-    @classmethod
-    def pack(cls, scenario):
-        return cls.layout().pack(scenario.command_filter, cls.params(scenario))
 
     @classmethod
     def _static(cls, scenario, ch):
