@@ -71,6 +71,12 @@ class LinearLaw(NamedTuple):
     D: np.ndarray
     states: tuple = ()
 
+    @classmethod
+    def static(cls, D):
+        """A law without states, ``U = D v`` (``D`` of shape ``(1, inputs)``)."""
+        D = np.atleast_2d(np.asarray(D, dtype=float))
+        return cls(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((1, 0)), D)
+
 
 @functools.lru_cache(maxsize=None)
 def _params_layout(params_cls):

@@ -215,8 +215,7 @@ class SMC(CascadeController):
     @classmethod
     def linearize(cls, scenario, ch):
         """Position ``U = a q' - (c + eta) q' - c eta q``; attitude ``U = a q' - c q'``."""
-        return LinearLaw(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
-                         cls._static(scenario, ch))
+        return LinearLaw.static(cls._static(scenario, ch))
 
     @classmethod
     def _tracker_static(cls, scenario, ch):
@@ -226,8 +225,7 @@ class SMC(CascadeController):
 
     @classmethod
     def linear_tracker(cls, scenario, ch):
-        return LinearLaw(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((1, 0)),
-                         cls._tracker_static(scenario, ch))
+        return LinearLaw.static(cls._tracker_static(scenario, ch))
 
     @classmethod
     def capacity(cls, scenario, ch):
