@@ -67,6 +67,20 @@ def test_simulate_out_writes_traces_and_metrics(tmp_path, capsys):
     assert code == 0 and first["Dhat_x"] == ""   # no observer: empty cells
 
 
+@pytest.mark.parametrize("controller", ["pid", "smc", "ndo-smc"])
+def test_command_filter_starts_at_the_measured_attitude(controller, tmp_path):
+    """A level vehicle at rest is asked for a level attitude at t = 0 (the filter starts at the
+    measured roll and pitch with zero rate), although the helix asks for 0.31 m/s at once."""
+    out = tmp_path / controller
+    code = main(["simulate", "--scenario", "paper-nominal", "--controller", controller,
+                 "--set", "duration=0.5", "--trace-every", "1", "--out", str(out)])
+    with open(out / "traces.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert code == 0
+    assert float(rows[0]["roll_cmd"]) == 0.0 and float(rows[0]["pitch_cmd"]) == 0.0
+    assert float(rows[10]["pitch_cmd"]) != 0.0      # and then it moves towards the raw command
+
+
 def test_scenarios_lists_every_builtin(capsys):
     assert main(["scenarios"]) == 0
     out = capsys.readouterr().out

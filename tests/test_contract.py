@@ -152,14 +152,16 @@ def test_simulate_is_the_function_not_the_module():
     assert ftcanalysis.simulate is simulate
 
 
-def test_every_builtin_scenario_equals_the_previous_kernel():
-    """The kernel per composition against the integer-coded kernel it replaced.
+def test_every_builtin_scenario_equals_the_reference_results():
+    """Regression reference for the kernel (and for any faster kernel that replaces it).
 
-    Reference: ``tests/data/round_one_compare.json``, ``ftc compare --json`` of every built-in
-    scenario with the previous kernel (commit 3b6d6ff). Tolerance 1e-12 relative (measured: 0,
-    the two kernels do the same floating-point operations in the same order).
+    Reference: ``tests/data/compare_reference.json``, ``ftc compare --json`` of every built-in
+    scenario. It was first written by the integer-coded kernel of commit 3b6d6ff, which the
+    kernel per composition matched to the bit; it was rewritten once, when the command filter
+    was made to start at the measured attitude (issue 12), the only intended change of results.
+    Tolerance 1e-12 relative.
     """
-    ref = json.loads((Path(__file__).parent / "data" / "round_one_compare.json").read_text())
+    ref = json.loads((Path(__file__).parent / "data" / "compare_reference.json").read_text())
     for scenario, runs in ref["runs"].items():
         result = compare(load_scenario(scenario), [r["controller"] for r in runs], traces=False)
         for i, want in enumerate(runs):

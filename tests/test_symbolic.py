@@ -137,12 +137,17 @@ def test_attitude_range_for_the_paper_gains():
 
 def test_v_dot_formula_along_a_simulated_flight():
     """V' from the symbolic formula with the trace's s and D~ = D - Dhat against the forward
-    difference of s^2/2, where s keeps its sign and |V'| > 0.01. The difference is the O(dt)
-    error of the finite difference: under 10 % at dt = 1 ms, and it halves with dt."""
+    difference of s^2/2, where s keeps its sign and |V'| > 0.1, in the reaching phase of a
+    hover that meets constant disturbances (x: 2 m/s^2, pitch: 4 rad/s^2) from t = 0. The
+    difference is the O(dt) error of the finite difference: it halves with dt (measured: 0.033
+    and 0.20 at dt = 1 ms for x and pitch, half of that at 0.5 ms)."""
     P, A = ly.position_loop(), ly.attitude_loop()
+    hover = ["trajectory.kind='hover'", "trajectory.position=[0.0, 0.0, 0.0]", "duration=3.0",
+             "disturbances=[{channel='x', kind='constant', amplitude=2.0}, "
+             "{channel='pitch', kind='constant', amplitude=4.0}]"]
     worst = {}
     for dt in (0.001, 0.0005):
-        s = load_scenario("paper-nominal", ["duration=3.0", f"dt={dt}"])
+        s = load_scenario("paper-nominal", hover + [f"dt={dt}"])
         tr = simulate(s, "ndo-smc", traces=True, trace_every=1).trace(0)
         g = s.controllers["ndo-smc"]
         for ch, loop in (("x", P), ("pitch", A)):
@@ -154,11 +159,11 @@ def test_v_dot_formula_along_a_simulated_flight():
                         A["alpha"]: g.attitude.alpha, A["beta"]: g.attitude.beta}
             vdot = sp.lambdify((loop["s"], loop["Dtilde"]), loop["V_dot"].subs(subs))(S, Dt)
             num = (S[1:] ** 2 - S[:-1] ** 2) / (2 * dt)
-            ok = (np.sign(S[1:]) == np.sign(S[:-1])) & (np.abs(vdot[:-1]) > 0.01)
-            assert ok.sum() > 300
+            ok = (np.sign(S[1:]) == np.sign(S[:-1])) & (np.abs(vdot[:-1]) > 0.1)
+            assert ok.sum() > 0.5 * len(S)
             worst[ch, dt] = np.max(np.abs(num[ok] - vdot[:-1][ok]) / np.abs(vdot[:-1][ok]))
     for ch in ("x", "pitch"):
-        assert worst[ch, 0.001] < 0.1
+        assert worst[ch, 0.001] < 0.25
         assert worst[ch, 0.0005] / worst[ch, 0.001] == pytest.approx(0.5, abs=0.15)
 
 

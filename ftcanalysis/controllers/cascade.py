@@ -4,9 +4,9 @@ attitude loop (layer L3).
 1. The position law gives virtual accelerations ``U_x, U_y, U_z`` (``U_z`` with ``g``).
 2. :func:`~ftcanalysis.controllers.allocation.allocate` gives the thrust ``U1`` and the raw
    desired roll and pitch.
-3. :func:`attitude_references` filters them (second-order command filter, started at the first
-   raw command at rest) into references with their first two derivatives; yaw comes from the
-   trajectory.
+3. :func:`attitude_references` filters them (second-order command filter, started at the
+   measured attitude with zero rate, so a level vehicle at rest is first asked to stay level)
+   into references with their first two derivatives; yaw comes from the trajectory.
 4. The attitude law gives ``b U`` of each angle; the moments are ``U_i = I_i b U``.
 
 A cascade controller's state starts with :data:`FILTER_STATE`, its parameters with
@@ -17,7 +17,7 @@ import functools
 
 from .._jit import njit
 from ..components import REQUIRED_OUTPUTS, Controller, Layout
-from ..model.state import CHANNELS
+from ..model.state import CHANNELS, STATE
 from ..params import CommandFilter
 from ..trajectory import REFERENCE
 from .allocation import filter_output, filter_update
@@ -34,6 +34,7 @@ CASCADE_OUTPUTS = Layout(REQUIRED_OUTPUTS + tuple(f"bU_{c}" for c in CHANNELS))
 
 _F = FILTER_STATE.at
 _R = REFERENCE.at
+_S = STATE.at
 
 
 @functools.lru_cache(maxsize=None)
@@ -55,8 +56,10 @@ class CascadeController(Controller):
 
 
 @njit(inline="always")
-def attitude_references(roll_raw, pitch_raw, ref, cs, omega, zeta, dt):
+def attitude_references(roll_raw, pitch_raw, y, ref, cs, omega, zeta, dt):
     """Filtered attitude references; advances the filter state (``cs[:FILTER_STATE.size]``).
+
+    At the first call the filter starts at the measured roll and pitch of ``y`` with zero rate.
 
     Returns
     -------
@@ -64,8 +67,8 @@ def attitude_references(roll_raw, pitch_raw, ref, cs, omega, zeta, dt):
         Roll, pitch (filtered) and yaw (from ``ref``): rad, rad/s, rad/s^2.
     """
     if cs[_F.started] == 0.0:
-        cs[_F.roll_f], cs[_F.roll_f_rate] = roll_raw, 0.0
-        cs[_F.pitch_f], cs[_F.pitch_f_rate] = pitch_raw, 0.0
+        cs[_F.roll_f], cs[_F.roll_f_rate] = y[_S.roll], 0.0
+        cs[_F.pitch_f], cs[_F.pitch_f_rate] = y[_S.pitch], 0.0
         cs[_F.started] = 1.0
     rv, rr = cs[_F.roll_f], cs[_F.roll_f_rate]
     ra = filter_output(roll_raw, rv, rr, omega, zeta)
