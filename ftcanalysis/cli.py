@@ -234,9 +234,11 @@ def _print_runs(runs, title):
         rows = [[r["controller"]]
                 + [_fmt(r["metrics"]["overshoot_percent"][c], 3) for c in ("x", "y", "z")]
                 + [_fmt(r["metrics"]["settling_time"][c], 3) for c in ("x", "y", "z")]
+                + [_fmt(r["metrics"]["rise_time"][c], 3) for c in ("x", "y", "z")]
                 for r in steps]
         print(_table(["controller", "overshoot_x[%]", "overshoot_y", "overshoot_z",
-                      "settle_x[s]", "settle_y", "settle_z"], rows))
+                      "settle_x[s]", "settle_y", "settle_z", "rise_x[s]", "rise_y", "rise_z"],
+                     rows))
     diverged = [r for r in runs if r["status"] != "ok"]
     for r in diverged:
         print(f"\n{r['controller']}: diverged ({r['status']}) at t = {r['t_end']:.3f} s; "
@@ -392,11 +394,23 @@ def _cmd_linear(args):
                          _fmt(m["peak_sensitivity"], 3), _fmt(m["rho_min"], 3),
                          _fmt(m["rho_min_with_bias"], 3),
                          _fmt(m.get("rho_min_attitude"), 3), pred or "-"])
+    print("healthy loops (effectiveness 1):")
     print(_table(["channel", "controller", "GM", "GM_low", "PM[deg]", "w_c[rad/s]", "DM[s]",
                   "BW[rad/s]", "Ms", "rho_min", "rho_min_bias", "rho_att", "error amp @ rad/s"],
                  rows))
     print("\nrho_att: effectiveness of the roll (y) or pitch (x) moment below which the "
           "horizontal cascade goes unstable")
+    faulty = [[ch, name, _fmt(m["at_faults"]["rho"], 3)]
+              + [_fmt(m["at_faults"][k], 3) for k in ("gain_margin", "gain_margin_lower",
+                                                      "phase_margin_deg", "crossover_rad_s",
+                                                      "delay_margin_s", "peak_sensitivity")]
+              for ch, by_ctrl in doc["loops"].items() for name, m in by_ctrl.items()
+              if m["linear_model"] and m["at_faults"]["rho"] != 1.0]
+    if faulty:
+        print("\nloops at the scenario's faults (rho L, rho: effectiveness of the channel's "
+              "actuator; biases do not change a linear margin):")
+        print(_table(["channel", "controller", "rho", "GM", "GM_low", "PM[deg]", "w_c[rad/s]",
+                      "DM[s]", "Ms"], faulty))
     print()
     for loop_name, o in doc["observer"].items():
         poles = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in o["poles"])

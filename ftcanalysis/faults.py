@@ -38,6 +38,12 @@ class FaultSpec:
     bias_units: str = param("input", "", "'input': N and N*m; 'acceleration': m/s^2, rad/s^2",
                             choices=("input", "acceleration"))
 
+    @property
+    def any(self):
+        """Whether any actuator is faulty (an effectiveness below 1 or an active bias)."""
+        return any(r != 1.0 for r in self.rho) or any(
+            a and b != 0.0 for a, b in zip(self.active, self.bias))
+
     def bias_input(self, vehicle: VehicleParams):
         """The bias in input units (N, N*m): acceleration biases times mass or inertia."""
         bias = np.asarray(self.bias, dtype=np.float64)

@@ -8,8 +8,12 @@ whole run and over its steady part (``t >= transient``, 10 s by default):
 * ``max_error`` of x, y, z (m);
 * ``control_effort``: ``sum_k U_i(t_k)^2 dt`` of the commanded inputs (N^2 s, N^2 m^2 s);
 * ``chattering``: total variation of each commanded input per second, ``sum |dU_i| / T``;
-* for step-like (hover) references only: ``overshoot`` (% of the step) and ``settling_time``
-  (s, 2 % band) of x, y, z; ``None`` where there is no step or the run never settles.
+* for step-like (hover) references only, of x, y, z: ``overshoot`` (% of the step),
+  ``settling_time`` (s, last exit from the 2 % band) and ``rise_time`` (s, from 10 % to 90 % of
+  the step); ``None`` where there is no step or the run never settles or never rises.
+
+The steady part starts at the scenario's ``transient``, or at the fault onset when there is a
+fault and it starts later (:attr:`Scenario.steady_from`).
 
 The streaming accumulators are compiled (:func:`accumulate`), so memory does not grow with the
 duration; :func:`from_traces` computes the same numbers with NumPy from recorded traces and is the
@@ -23,7 +27,7 @@ from .layout import Layout
 from .model.state import CHANNELS, INPUT_NAMES
 
 __all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "N_ACC",
-           "ACCUMULATORS", "SETTLING_BAND"]
+           "ACCUMULATORS", "SETTLING_BAND", "RISE_FRACTION"]
 
 SETTLING_BAND = 0.02
 
@@ -38,10 +42,12 @@ def _window_slots(prefix):
 
 #: Accumulators of a run: two windows (the whole run, ``t >= transient``) of sample count, sums
 #: of squared errors, largest position errors, effort and total variation, then the step-response
-#: state (largest overshoot, last time outside the settling band, step size) of x, y, z.
+#: state (largest overshoot, last time outside the settling band, step size, first times at
+#: 10 % and 90 % of the step) of x, y, z.
 ACCUMULATORS = Layout(_window_slots("all_") + _window_slots("steady_")
                       + [f"overshoot_{c}" for c in _POS] + [f"last_out_{c}" for c in _POS]
-                      + [f"step_{c}" for c in _POS])
+                      + [f"step_{c}" for c in _POS] + [f"at10_{c}" for c in _POS]
+                      + [f"at90_{c}" for c in _POS])
 N_ACC = ACCUMULATORS.size
 _A = ACCUMULATORS.at
 # offsets inside a window, and of the second window
@@ -49,6 +55,9 @@ _COUNT, _SQ, _MAX = 0, _A.all_sq_x - _A.all_count, _A.all_max_x - _A.all_count
 _EFF, _TV = _A.all_effort_u1 - _A.all_count, _A.all_tv_u1 - _A.all_count
 _WINDOW = _A.steady_count - _A.all_count
 _OVER, _LAST_OUT, _STEP = _A.overshoot_x, _A.last_out_x, _A.step_x
+_AT10, _AT90 = _A.at10_x, _A.at90_x
+#: Rise time: from this fraction of the step to one minus it.
+RISE_FRACTION = 0.1
 
 
 def _window_names(prefix):
@@ -59,7 +68,8 @@ def _window_names(prefix):
 
 #: Flat metric names (the columns of sweep tables); ``steady_`` is the part after the transient.
 METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
-                     + [f"settling_time_{c}" for c in _POS] + _window_names("steady_"))
+                     + [f"settling_time_{c}" for c in _POS] + [f"rise_time_{c}" for c in _POS]
+                     + _window_names("steady_"))
 
 
 @njit(internal=True)
@@ -86,6 +96,8 @@ def accumulate(acc, t, dt, err, U, U_prev, steady, first):
             acc[_STEP + i] = err[i]
             acc[_OVER + i] = -np.inf
             acc[_LAST_OUT + i] = -1.0
+            acc[_AT10 + i] = -1.0
+            acc[_AT90 + i] = -1.0
     for w in range(2):
         if w == 1 and not steady:
             break
@@ -106,6 +118,11 @@ def accumulate(acc, t, dt, err, U, U_prev, steady, first):
             acc[_OVER + i] = max(acc[_OVER + i], -err[i] * np.sign(step))
             if abs(err[i]) > SETTLING_BAND * abs(step):
                 acc[_LAST_OUT + i] = t
+            progress = 1.0 - err[i] / step        # fraction of the step covered
+            if acc[_AT10 + i] < 0.0 and progress >= RISE_FRACTION:
+                acc[_AT10 + i] = t
+            if acc[_AT90 + i] < 0.0 and progress >= 1.0 - RISE_FRACTION:
+                acc[_AT90 + i] = t
 
 
 def finalize(acc, dt, step_like):
@@ -152,6 +169,9 @@ def finalize(acc, dt, step_like):
                     settled = applies & (last < last_sample - 0.5 * dt)
                     out[f"settling_time_{c}"] = np.where(
                         settled, np.where(last < 0.0, 0.0, last + dt), np.nan)
+                    lo, hi = acc[:, _AT10 + i], acc[:, _AT90 + i]
+                    out[f"rise_time_{c}"] = np.where(applies & (lo >= 0) & (hi >= 0), hi - lo,
+                                                     np.nan)
     return {name: out[name] for name in METRIC_NAMES}
 
 
@@ -199,8 +219,16 @@ def from_traces(t, err, U, dt, transient, step_like=False):
                 settle = 0.0
             elif outside[-1] < len(t) - 1:
                 settle = float(t[outside[-1]] + dt)
+        rise = np.nan
+        if step_like and step != 0.0:
+            progress = 1.0 - err[:, i] / step
+            lo = np.nonzero(progress >= RISE_FRACTION)[0]
+            hi = np.nonzero(progress >= 1.0 - RISE_FRACTION)[0]
+            if len(lo) and len(hi):
+                rise = float(t[hi[0]] - t[lo[0]])
         out[f"overshoot_{c}"] = over
         out[f"settling_time_{c}"] = settle
+        out[f"rise_time_{c}"] = rise
     return {name: out[name] for name in METRIC_NAMES}
 
 
@@ -226,5 +254,6 @@ def nested(flat, i):
     doc = window("")
     doc["overshoot_percent"] = {c: _value(flat[f"overshoot_{c}"][i]) for c in _POS}
     doc["settling_time"] = {c: _value(flat[f"settling_time_{c}"][i]) for c in _POS}
+    doc["rise_time"] = {c: _value(flat[f"rise_time_{c}"][i]) for c in _POS}
     doc["after_transient"] = window("steady_")
     return doc

@@ -61,7 +61,8 @@ class Scenario:
     duration: float = param(40.0, "s", "simulated time", gt=0)
     dt: float = param(0.001, "s", "integration step (and control period unless control.rate)",
                       gt=0)
-    transient: float = param(10.0, "s", "start of the steady part of the metrics", ge=0)
+    transient: float = param(10.0, "s", "start of the after-transient metrics (or the fault "
+                                        "onset when it is later)", ge=0)
     seed: int = param(0, "", "seed of random disturbances", ge=0, le=2**63 - 1)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
@@ -77,6 +78,14 @@ class Scenario:
     def n_steps(self):
         """Number of control steps, ``round(duration / dt)``."""
         return int(round(self.duration / self.dt))
+
+    @property
+    def steady_from(self):
+        """Start of the after-transient metrics (s): ``transient``, or the fault onset when
+        there is a fault and it starts later."""
+        if self.faults.any:
+            return max(self.transient, self.faults.onset)
+        return self.transient
 
     @property
     def control_every(self):

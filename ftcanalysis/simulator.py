@@ -105,6 +105,7 @@ class SimResult:
             "controller": self.controllers[i],
             "status": str(self.status[i]),
             "t_end": float(self.t_end[i]),
+            "after_transient_from": float(self.scenarios[i].steady_from),
             "metrics": nested(self.metrics, i),
         }
 
@@ -138,7 +139,7 @@ def _pack(scenarios, cls):
         dt=np.array([s.dt for s in scenarios]),
         n_steps=np.array([s.n_steps for s in scenarios], dtype=np.int64),
         control_every=np.array([s.control_every for s in scenarios], dtype=np.int64),
-        transient=np.array([s.transient for s in scenarios]),
+        transient=np.array([s.steady_from for s in scenarios]),
     )
 
 

@@ -90,6 +90,31 @@ def test_pid_z_margins_against_a_hand_calculation(nominal, analysis):
     assert m["delay_margin_s"] == pytest.approx(np.radians(pm) / wc, rel=1e-6)
 
 
+def test_margins_at_the_faults_against_a_hand_calculation():
+    """paper-fault's thrust effectiveness 0.8 on the PID z loop: rho L(s) with the closed form
+    of L above; gain margins divide by rho, the crossover solves rho |L(jw)| = 1. The healthy
+    numbers stay beside them, unchanged."""
+    s = load_scenario("paper-fault")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = la.linear_analysis(s, ["pid"]).numbers["loops"]["z"]["pid"]
+    healthy = la.linear_analysis(load_scenario("paper-nominal"), ["pid"]).numbers
+    g = s.controllers["pid"].position
+    a = s.vehicle.K3 / s.vehicle.mass
+    rho = s.faults.rho[0]
+    L = lambda w: rho * (g.kd * (1j * w) ** 2 + g.kp * 1j * w + g.ki) / ((1j * w) ** 2 * (1j * w + a))  # noqa: E731,E501
+    wc = brentq(lambda w: abs(L(w)) - 1, 0.1, 100)
+    f = doc["at_faults"]
+    assert f["rho"] == 0.8
+    assert f["crossover_rad_s"] == pytest.approx(wc, rel=1e-6)
+    assert f["phase_margin_deg"] == pytest.approx(180 + np.degrees(np.angle(L(wc))), rel=1e-6)
+    assert f["gain_margin_lower"] == pytest.approx(doc["gain_margin_lower"] / rho, rel=1e-9)
+    assert f["gain_margin"] == np.inf
+    for key in la.MARGIN_KEYS:
+        assert doc[key] == pytest.approx(healthy["loops"]["z"]["pid"][key], rel=1e-12)
+    assert healthy["loops"]["z"]["pid"]["at_faults"]["rho"] == 1.0
+
+
 def test_printed_observer_sign_makes_the_ndo_loop_unstable(nominal):
     s = load_scenario("paper-nominal", ["controllers.ndo-smc.observer.sign='printed'"])
     doc = linear_numbers(s, use_cache=False)

@@ -151,5 +151,23 @@ def test_trace_columns_and_nan_free_ok_runs():
     for name in r.trace_names:
         assert np.all(np.isfinite(tr[name])), name
     for name in METRIC_NAMES:
-        if not name.startswith(("overshoot", "settling", "steady")):
+        if not name.startswith(("overshoot", "settling", "rise", "steady")):
             assert np.isfinite(r.metrics[name][0]), name
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc", "ndo-smc"])
+def test_step_response_metrics_equal_python_control_step_info(controller):
+    """Rise time (10 % to 90 %), settling time (2 % band) and overshoot of step-nominal against
+    python-control's ``step_info`` on the recorded trace (yfinal = the 1 m set-point).
+    Tolerance: one sample (1 ms) for the times, 1e-9 relative for the overshoot."""
+    import control as ct
+
+    s = load_scenario("step-nominal")
+    r = simulate(s, controller, traces=True, trace_every=1)
+    tr, m = r.trace(0), r.run_json(0)["metrics"]
+    for ch in ("x", "y", "z"):
+        info = ct.step_info(tr[ch], tr["t"], yfinal=1.0, SettlingTimeThreshold=0.02,
+                            RiseTimeLimits=(0.1, 0.9))
+        assert m["rise_time"][ch] == pytest.approx(info["RiseTime"], abs=s.dt + 1e-12)
+        assert m["settling_time"][ch] == pytest.approx(info["SettlingTime"], abs=s.dt + 1e-12)
+        assert m["overshoot_percent"][ch] == pytest.approx(info["Overshoot"], rel=1e-9)

@@ -17,7 +17,9 @@
    commanded ``U``. PID: ``U = -kp q - kd q' - ki int q`` (anti-windup clamp inactive).
 3. The loop is broken at the plant input, ``L = -K P``: gain margins (upper and lower), phase
    margin, crossovers, delay margin, closed-loop bandwidth (of ``L / (1 + L)``), peak sensitivity
-   and python-control's disk margin. ``rho_min`` is the smallest actuator effectiveness that
+   and python-control's disk margin, of the healthy loop and of the loop at the scenario's faults
+   (``at_faults``: ``rho L`` with the effectiveness ``rho`` of the channel's actuator, see
+   :data:`ACTUATOR`; the biases do not enter a linear margin). ``rho_min`` is the smallest actuator effectiveness that
    keeps the linear closed loop stable (eigenvalues; it equals the lower gain margin), and
    ``rho_min_with_bias`` the smallest at which, in addition, the constant lumped disturbance the
    scenario's bias and disturbances impose at hover stays within what the controller can supply
@@ -38,7 +40,7 @@ from .hover import hover_disturbance
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
            "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
            "LinearAnalysis",
-           "SWITCHING_TREATMENT", "ACTUATOR", "cascade_rho_min", "DRIVING_ANGLE",
+           "SWITCHING_TREATMENT", "ACTUATOR", "cascade_rho_min", "DRIVING_ANGLE", "MARGIN_KEYS",
            "NO_LINEAR_MODEL"]
 
 #: What ``ftc linear`` and the report show for a controller without a ``linearize`` hook.
@@ -245,8 +247,10 @@ def cascade_rho_min(ch, name, scenario):
     return _rho_min_affine(closed(0.0), closed(1.0))
 
 
-def loop_margins(L, plant, ctrl):
+def loop_margins(L, plant=None, ctrl=None):
     """Margins of a loop (dict of floats; ``inf`` / ``nan`` where one does not exist).
+
+    ``rho_min`` is included when ``plant`` and ``ctrl`` are given.
 
     ``gain_margin`` is the smallest gain margin above 1 (``inf`` when the loop tolerates any
     gain increase) and ``gain_margin_lower`` the largest one below 1 (0 when any decrease is
@@ -288,9 +292,14 @@ def loop_margins(L, plant, ctrl):
         "delay_margin_s": float(np.deg2rad(pm_min) / w_pm) if w_pm > 0 else np.inf,
         "bandwidth_rad_s": bandwidth,
         "peak_sensitivity": peak,
-        "rho_min": _rho_min(plant, ctrl),
+        **({"rho_min": _rho_min(plant, ctrl)} if plant is not None else {}),
         **disk,
     }
+
+
+#: Margins given both for the healthy loop and at the scenario's faults.
+MARGIN_KEYS = ("gain_margin", "gain_margin_lower", "phase_margin_deg", "crossover_rad_s",
+               "delay_margin_s", "bandwidth_rad_s", "peak_sensitivity", "disk_margin")
 
 
 def observer_tf(gains, sign="stable", name="observer"):
@@ -360,6 +369,9 @@ class LinearAnalysis:
         The full model at hover (12 states; inputs u1..u4, d1..d6).
     plants, controllers, loops, closed_loops : dict
         ``[channel]`` / ``[channel][controller]`` python-control systems.
+    faulty_loops : dict
+        ``[channel][controller]``: the loop at the scenario's faults, ``rho L`` (named
+        ``loop_<channel>_<controller>_at_faults``).
     observers : dict
         ``"position"`` / ``"attitude"`` -> ``TransferFunction`` ``Dhat / D``.
     numbers : dict
@@ -371,6 +383,7 @@ class LinearAnalysis:
     controllers: dict = field(default_factory=dict)
     loops: dict = field(default_factory=dict)
     closed_loops: dict = field(default_factory=dict)
+    faulty_loops: dict = field(default_factory=dict)
     observers: dict = field(default_factory=dict)
     numbers: dict = field(default_factory=dict)
 
@@ -400,6 +413,8 @@ def linear_analysis(scenario, controllers=None):
         plant = channel_plant(lin, ch, scenario.command_filter, scenario.vehicle)
         out.plants[ch] = plant
         out.controllers[ch], out.loops[ch], out.closed_loops[ch] = {}, {}, {}
+        out.faulty_loops[ch] = {}
+        rho = float(scenario.faults.rho[ACTUATOR[ch]])
         loops_doc[ch] = {}
         freqs = _frequencies(scenario, (ch,))
         amps = {}
@@ -417,6 +432,11 @@ def linear_analysis(scenario, controllers=None):
             out.controllers[ch][name], out.loops[ch][name] = K, L
             out.closed_loops[ch][name] = cl
             doc = {"linear_model": True, **loop_margins(L, plant, K)}
+            Lf = _ct().ss(L.A, L.B, rho * L.C, rho * L.D, inputs=["u"], outputs=["L"],
+                          name=f"loop_{ch}_{label}_at_faults") if rho != 1.0 else L
+            out.faulty_loops[ch][name] = Lf
+            faulty = loop_margins(Lf) if rho != 1.0 else doc
+            doc["at_faults"] = {"rho": rho, **{k: faulty.get(k) for k in MARGIN_KEYS}}
             doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
             if ch in DRIVING_ANGLE:
                 doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario)
