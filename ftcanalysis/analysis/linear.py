@@ -20,7 +20,8 @@
    and python-control's disk margin, of the healthy loop and of the loop at the scenario's faults
    (``at_faults``: ``rho L`` with the effectiveness ``rho`` of the channel's actuator, see
    :data:`ACTUATOR`; the biases do not enter a linear margin). ``rho_min`` is the smallest
-   actuator effectiveness that keeps the linear closed loop stable (eigenvalues; it equals the lower gain margin), and
+   actuator effectiveness that keeps the linear closed loop stable (eigenvalues; it equals the
+   lower gain margin), and
    ``rho_min_with_bias`` the smallest at which, in addition, the constant lumped disturbance the
    scenario's bias and disturbances impose at hover stays within what the controller can supply
    (PID: ``i_limit``; NDO-SMC: the observer's reachable range in the run's duration; SMC:
