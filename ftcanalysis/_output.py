@@ -20,7 +20,7 @@ from ._config import ConfigError
 __all__ = ["plain", "dumps", "write_atomic", "write_json", "check_out_dir", "REPORT_FILES",
            "SIMULATE_FILES", "SWEEP_FILES"]
 
-REPORT_FILES = frozenset({"index.html", "metrics.json"})
+REPORT_FILES = frozenset({"index.html", "metrics.json", "data"})
 SIMULATE_FILES = frozenset({"traces.csv", "metrics.json"})
 SWEEP_FILES = frozenset({"results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
                          "results.sqlite-journal", "results.csv", "summary.json", "index.html"})

@@ -452,8 +452,14 @@ def _cmd_report(args):
         written = render_report(study, out, progress=say)
     except OSError as exc:
         raise ConfigError([f"{out}: cannot write the report ({exc.strerror})"]) from None
-    rows = [[r[0], r[1], r[2], _fmt(r[3]), _fmt(r[4]), r[8]] for r in summary_rows(study)]
-    print(_table(["scenario", "controller", "status", "t_end[s]", "rmse_3d[m]", "note"], rows))
+    rows = [[r["scenario"], r["controller"], r["status"], _fmt(r["t_end"]),
+             str(r["rank"] or "-"), _fmt(r["rmse_3d_after"]), r["note"]]
+            for r in summary_rows(study)]
+    print(_table(["scenario", "controller", "status", "t_end[s]", "rank",
+                  "rmse_3d_after_transient[m]", "note"], rows))
+    print()
+    print(_table(["verdict", "claim"], [[c["verdict"], c["claim"]]
+                                        for c in written["claims"]]))
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in written["timings"].items())
     print(f"\nwrote {written['index']} and {written['metrics']} "
           f"({time.perf_counter() - t0:.1f} s: {stages})")

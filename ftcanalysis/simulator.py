@@ -112,10 +112,14 @@ class SimResult:
     def to_csv(self, path, i=0):
         """Write run ``i``'s traces to ``path`` atomically (empty cells where a value is NaN)."""
         data = self.trace(i)
-        lines = [",".join(self.trace_names)]
-        columns = [data[name] for name in self.trace_names]
-        for row in zip(*columns):
-            lines.append(",".join("" if not np.isfinite(v) else repr(float(v)) for v in row))
+        columns = []
+        for name in self.trace_names:
+            values = np.asarray(data[name], dtype=np.float64)
+            cells = [repr(v) for v in values.tolist()]      # shortest round-trip form
+            for k in np.flatnonzero(~np.isfinite(values)):
+                cells[k] = ""
+            columns.append(cells)
+        lines = [",".join(self.trace_names)] + [",".join(row) for row in zip(*columns)]
         write_atomic(path, "\n".join(lines) + "\n")
 
 

@@ -65,7 +65,7 @@ def position_loop():
     v_dot = _sign_to_abs(s * s_dot, s)
     return dict(s_dot=s_dot, V_dot=v_dot, s=s, Dtilde=Dt, eps=eps, eta=eta,
                 V_dot_bound=-eta * s ** 2,
-                condition=sp.GreaterThan(eps, sp.Symbol("sup|Dtilde|")))
+                condition=sp.GreaterThan(eps, sp.Symbol("supDtilde")))
 
 
 @functools.lru_cache(maxsize=None)
@@ -154,8 +154,36 @@ def _tex(expr):
     return sp.latex(expr)
 
 
+_DTILDE = '<mover accent="true"><mi>D</mi><mo>&#732;</mo></mover>'
+#: Presentation MathML of the symbols whose names SymPy would print as plain text.
+_MATHML_SYMBOLS = {
+    "<mi>Vdot</mi>": '<mover accent="true"><mi>V</mi><mo>&#729;</mo></mover>',
+    "<mi>Dtilde</mi>": _DTILDE,
+    "<mi>Dhat</mi>": '<mover accent="true"><mi>D</mi><mo>^</mo></mover>',
+    "<mi>supDtilde</mi>": f"<mrow><mo>sup</mo><mo>|</mo>{_DTILDE}<mo>|</mo></mrow>",
+    "<mi>treach</mi>": "<msub><mi>T</mi><mtext>reach</mtext></msub>",
+    "<mi>fderived</mi>": "<msub><mi>f</mi><mtext>derived</mtext></msub>",
+    "<mi>fpaper</mi>": "<msub><mi>f</mi><mtext>paper</mtext></msub>",
+    "<msub><mi>T</mi><mi>reach</mi></msub>": "<msub><mi>T</mi><mtext>reach</mtext></msub>",
+    "<msub><mi>T</mi><mi>run</mi></msub>": "<msub><mi>T</mi><mtext>run</mtext></msub>",
+}
+
+
 def _mathml(expr):
-    return sp.mathml(expr, printer="presentation")
+    """Presentation MathML of ``expr`` with the toolkit's symbols as mathematics (D&#771;,
+    V&#775;, subscripts as text)."""
+    text = sp.mathml(expr, printer="presentation")
+    for name, markup in _MATHML_SYMBOLS.items():
+        text = text.replace(name, markup)
+    return text
+
+
+def _polynomial(c1, c0):
+    """``λ² + c1 λ + c0`` with the signs written as signs."""
+    def term(c, rest):
+        return f"{'−' if c < 0 else '+'} {abs(c):g}{rest}"
+
+    return f"λ² {term(c1, ' λ')} {term(c0, '')}"
 
 
 def _cond(cid, holds, expr, detail, values=None):
@@ -190,7 +218,7 @@ def check(scenario, trace=None):
     from ..model.symbolic import difference
 
     same = all(d == 0 for d in difference())
-    conditions.append(_cond("model.newton_euler", same, sp.Eq(sp.Symbol("derived - printed"), 0),
+    conditions.append(_cond("model.newton_euler", same, sp.Eq(sp.Symbol("fderived") - sp.Symbol("fpaper"), 0),
                             "Newton-Euler (ZYX rotation, body thrust, linear drag, Euler rates "
                             "as body rates) minus the paper's six equations simplifies to "
                             "zero" if same else "the derivation differs from the paper"))
@@ -213,18 +241,19 @@ def check(scenario, trace=None):
         conditions.append(_cond(
             f"observer.{loop}.hurwitz", stable,
             sp.Eq(lin["poly"].subs(lin["sigma"], sp.Integer(int(sigma))), 0),
-            f"{loop} NDO ({obs.sign} sign): l^2 + {c1:g} l + {c0:g}; Routh-Hurwitz needs both "
+            f"{loop} NDO ({obs.sign} sign): {_polynomial(c1, c0)}; Routh-Hurwitz needs both "
             f"coefficients > 0", {"c1": c1, "c0": c0}))
         for ch in chans:
             need = abs(req["constant"][ch]) + req["amplitude"][ch]
             t_need = reach_time(need, gains)
             reach[ch] = (rng, t_need)
-            expr = sp.LessThan(sp.Symbol(f"T_reach(|D_{ch}|)"), sp.Symbol("duration"))
+            expr = sp.LessThan(sp.Function("treach")(sp.Abs(sp.Symbol(f"D_{ch}"))),
+                               sp.Symbol("T_run"))
             conditions.append(_cond(
                 f"observer.{ch}.range", stable and t_need <= scenario.duration, expr,
                 f"{ch}: hover needs |D| up to {need:.4g} (constant {req['constant'][ch]:.4g}, "
                 f"oscillating {req['amplitude'][ch]:.4g}); the estimate's rate bound "
-                f"R^2 (a1 - a2 tanh(w2 D/R)) reaches it after at least {t_need:.4g} s; "
+                f"R² (a₁ − a₂ tanh(w₂ D / R)) reaches it after at least {t_need:.4g} s; "
                 f"reachable in {scenario.duration:g} s: {rng:.4g}",
                 {"required": need, "reach_time_s": t_need, "reachable_range": rng}))
 
@@ -235,9 +264,9 @@ def check(scenario, trace=None):
     for ch in CHANNELS[:3]:
         conditions.append(_cond(
             f"position_smc.{ch}.reaching", pos.eps >= eps_required[ch], pl["condition"],
-            f"{ch}: eps = {pos.eps:g} against sup|D~| = {eps_required[ch]:.4g} "
+            f"{ch}: ε = {pos.eps:g} against sup |D̃| = {eps_required[ch]:.4g} "
             f"({'trace' if trace is not None else 'observer analysis'}); then "
-            f"V' <= -eta s^2", {"eps": pos.eps, "sup_dtilde": eps_required[ch]}))
+            f"V̇ ≤ −η s²", {"eps": pos.eps, "sup_dtilde": eps_required[ch]}))
 
     att = ndo.attitude
     al = attitude_loop()
@@ -247,7 +276,7 @@ def check(scenario, trace=None):
     conditions.append(_cond(
         "attitude_smc.fixed_time", M > 0 and T < scenario.duration,
         sp.LessThan(sp.Symbol("T_reach"), al["reaching_time"]),
-        f"V' <= -{M:.4g} V without disturbance; s reaches 0 within {T:.4g} s from any "
+        f"V̇ ≤ −{M:.4g} V without disturbance; s reaches 0 within {T:.4g} s from any "
         f"initial value", {"M": M, "reaching_time_bound_s": T}))
     bounds = {}
     for ch in CHANNELS[3:]:
@@ -257,8 +286,8 @@ def check(scenario, trace=None):
             continue
         conditions.append(_cond(
             f"attitude_smc.{ch}.ultimate_bound", r / att.c < scenario.divergence.tilt,
-            sp.LessThan(sp.Symbol("r_Delta") / sp.Symbol("c"), sp.Symbol("tilt_limit")),
-            f"{ch}: with sup|D~| = {delta[ch]:.4g}, V' < 0 for |s| > {r:.4g}; the error "
+            sp.LessThan(sp.Symbol("r_Delta") / sp.Symbol("c"), sp.Symbol("theta_max")),
+            f"{ch}: with sup |D̃| = {delta[ch]:.4g}, V̇ < 0 for |s| > {r:.4g}; the error "
             f"settles within {r / att.c:.4g} rad (tilt limit {scenario.divergence.tilt:.4g})",
             bounds[ch]))
 
@@ -283,12 +312,12 @@ def _identities():
     P, A, L = position_loop(), attitude_loop(), observer_linearisation()
     Vdot = sp.Symbol("Vdot")
     items = (
-        ("position loop, V = s^2/2", sp.Eq(Vdot, P["V_dot"])),
-        ("attitude loop, V = s^2/2", sp.Eq(Vdot, A["V_dot"])),
-        ("largest M with V' <= -M V", sp.Eq(sp.Symbol("M"), A["M"])),
-        ("reaching time bound", sp.LessThan(sp.Symbol("T"), A["reaching_time"])),
+        ("position loop, V = s²/2", sp.Eq(Vdot, P["V_dot"])),
+        ("attitude loop, V = s²/2", sp.Eq(Vdot, A["V_dot"])),
+        ("largest M with V̇ ≤ −M V", sp.Eq(sp.Symbol("M"), A["M"])),
+        ("reaching time bound", sp.LessThan(sp.Symbol("T_reach"), A["reaching_time"])),
         ("observer characteristic polynomial", sp.Eq(L["poly"], 0)),
-        ("least time to reach D (a1 = a2)", sp.Eq(sp.Symbol("T_D"), reach_time_expr()["T"])),
+        ("least time to reach D (a₁ = a₂)", sp.Eq(sp.Symbol("T_D"), reach_time_expr()["T"])),
     )
     return [{"name": name, "expression": str(e), "latex": _tex(e), "mathml": _mathml(e)}
             for name, e in items]

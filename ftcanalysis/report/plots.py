@@ -10,25 +10,44 @@ import re
 
 import numpy as np
 
-__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "COLORS", "color"]
+__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "COLORS", "STYLES", "color",
+           "style"]
 
 BINS = 400
-COLORS = {"pid": "#1f77b4", "smc": "#d62728", "ndo-smc": "#2ca02c", "ref": "#000000"}
-#: Colours of the other controllers, in registration order.
-_PALETTE = ("#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
+#: Okabe-Ito colours (safe for the common colour-vision deficiencies), with a line style each
+#: so that overlapping controllers stay apart in print and for every reader.
+COLORS = {"pid": "#0072B2", "smc": "#D55E00", "ndo-smc": "#009E73", "ref": "#000000"}
+STYLES = {"pid": "-", "smc": "--", "ndo-smc": "-."}
+#: Colours and styles of the other controllers, in registration order.
+_PALETTE = ("#CC79A7", "#E69F00", "#56B4E9", "#7F7F7F", "#F0E442")
+_OTHER_STYLES = (":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)))
+_MARK = {"fault": "#AA3377", "disturbance": "#666666"}
+
+
+def _other(name):
+    from ..controllers import controller_names
+
+    others = [n for n in controller_names() if n not in COLORS]
+    return others.index(name) if name in others else len(others)
 
 
 def color(name):
     """Line colour of a controller (fixed for the built-ins, by registration order otherwise)."""
-    if name in COLORS:
-        return COLORS[name]
-    from ..controllers import controller_names
+    return COLORS[name] if name in COLORS else _PALETTE[_other(name) % len(_PALETTE)]
 
-    others = [n for n in controller_names() if n not in COLORS]
-    k = others.index(name) if name in others else len(others)
-    return _PALETTE[k % len(_PALETTE)]
-_RC = {"svg.hashsalt": "ftcanalysis", "svg.fonttype": "none", "font.size": 8,
-       "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7, "lines.linewidth": 0.9,
+
+def style(name):
+    """Line style of a controller."""
+    return STYLES[name] if name in STYLES else _OTHER_STYLES[_other(name) % len(_OTHER_STYLES)]
+
+
+def _kw(name):
+    return {"color": color(name), "linestyle": style(name), "label": name}
+
+
+_RC = {"svg.hashsalt": "ftcanalysis", "svg.fonttype": "none", "font.size": 9,
+       "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8, "lines.linewidth": 1.2,
+       "xtick.labelsize": 8, "ytick.labelsize": 8,
        "axes.grid": True, "grid.alpha": 0.3, "svg.image_inline": True}
 
 
@@ -51,15 +70,17 @@ def decimate(t, y, bins=BINS):
     return t[idx], y[idx]
 
 
-def _figure(rows, cols=1, height=1.7, width=7.6):
-    """Figure with fixed margins (in inches; a layout engine would cost half the plot time)."""
+def _figure(rows, cols=1, height=1.9, width=7.6, sharex=False):
+    """Figure with fixed margins (in inches; a layout engine would cost half the plot time).
+
+    ``sharex``: the columns share their time axis, labelled on the bottom row only."""
     from matplotlib.figure import Figure
 
     total = height * rows + 0.35
     fig = Figure(figsize=(width, total))
-    fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.45 / total,
+    fig.subplots_adjust(left=0.85 / width, right=1 - 0.15 / width, bottom=0.5 / total,
                         top=1 - 0.3 / total, hspace=0.45, wspace=0.32)
-    axes = fig.subplots(rows, cols, squeeze=False)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex="col" if sharex else False)
     return fig, axes
 
 
@@ -79,9 +100,52 @@ def _line(ax, t, y, **kw):
     ax.plot(tt, yy, **kw)
 
 
+def _envelope(t, y, bins=BINS):
+    """Per-bin time, minimum, maximum and mean of ``(t, y)`` (the band a chattering input
+    fills, and its running mean)."""
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    k = max(1, -(-len(t) // bins))
+    n = len(t) // k * k
+    if n == 0:
+        return t, y, y, y
+    tb, yb = t[:n].reshape(-1, k), y[:n].reshape(-1, k)
+    return tb.mean(axis=1), yb.min(axis=1), yb.max(axis=1), yb.mean(axis=1)
+
+
 def _mark_end(ax, result, i, t, y):
     if result.status[i] != "ok" and len(t):
-        ax.plot([t[-1]], [y[-1]], "x", color=color(result.controllers[i]), markersize=6)
+        ax.plot([t[-1]], [y[-1]], "x", color=color(result.controllers[i]), markersize=7,
+                markeredgewidth=1.5)
+
+
+def _events(scenario):
+    """``(time, label, colour)`` of the fault onset and the disturbances' start, when inside
+    the run."""
+    out = []
+    if scenario.faults.any:
+        out.append((scenario.faults.onset, "fault onset", _MARK["fault"]))
+    starts = sorted({d.start for d in scenario.scaled_disturbances if d.amplitude != 0})
+    if starts:
+        out.append((starts[0], "disturbances start", _MARK["disturbance"]))
+    return [e for e in out if 0 <= e[0] < scenario.duration]
+
+
+def _mark_events(axes, events, legend=False):
+    for a in axes:
+        for k, (t, label, c) in enumerate(events):
+            a.axvline(t, color=c, linewidth=1.0, linestyle=(0, (1, 2)),
+                      label=label if legend and a is axes[0] else None)
+
+
+def _event_note(events):
+    if not events:
+        return ""
+    return " Vertical dotted lines: " + ", ".join(f"{label} ({t:g} s)"
+                                                  for t, label, _ in events) + "."
+
+
+_UNITS = {"x": "m/s²", "y": "m/s²", "z": "m/s²", "roll": "rad/s²", "pitch": "rad/s²",
+          "yaw": "rad/s²"}
 
 
 def scenario_figures(scenario, result):
@@ -91,73 +155,91 @@ def scenario_figures(scenario, result):
     figs = []
     traces = [result.trace(i) for i in range(len(result))]
     names = result.controllers
+    events = _events(scenario)
+    note = _event_note(events)
     with matplotlib.rc_context(_RC):
-        fig, ax = _figure(1, 2, height=2.6)
+        fig, ax = _figure(1, 2, height=3.2)
         tr0 = traces[0]
-        ax[0, 0].plot(tr0["x_ref"], tr0["y_ref"], "--", color=COLORS["ref"], label="reference")
-        ax[0, 1].plot(tr0["t"], tr0["z_ref"], "--", color=COLORS["ref"], label="reference")
+        ax[0, 0].plot(tr0["x_ref"], tr0["y_ref"], color=COLORS["ref"], linewidth=0.8,
+                      linestyle=":", label="reference")
+        ax[0, 1].plot(tr0["t"], tr0["z_ref"], color=COLORS["ref"], linewidth=0.8,
+                      linestyle=":", label="reference")
         for i, tr in enumerate(traces):
-            c = color(names[i])
-            ax[0, 0].plot(*_thin(tr["x"], tr["y"]), color=c, label=names[i])
-            _line(ax[0, 1], tr["t"], tr["z"], color=c, label=names[i])
+            ax[0, 0].plot(*_thin(tr["x"], tr["y"]), **_kw(names[i]))
+            _line(ax[0, 1], tr["t"], tr["z"], **_kw(names[i]))
             _mark_end(ax[0, 1], result, i, tr["t"], tr["z"])
         ax[0, 0].set(xlabel="x [m]", ylabel="y [m]", title="path in the x-y plane")
         ax[0, 0].set_aspect("equal", adjustable="datalim")
         ax[0, 1].set(xlabel="t [s]", ylabel="z [m]", title="altitude")
+        _mark_events([ax[0, 1]], events, legend=True)
         ax[0, 1].legend(loc="best")
-        figs.append(("Path against the reference (x marks where a run diverged).", to_svg(fig)))
+        figs.append(("Path against the reference (dotted; x marks where a run diverged)."
+                     + note, to_svg(fig)))
 
-        fig, ax = _figure(3)
+        fig, ax = _figure(3, sharex=True)
         for r, ch in enumerate("xyz"):
             for i, tr in enumerate(traces):
-                _line(ax[r, 0], tr["t"], tr[f"{ch}_ref"] - tr[ch], color=color(names[i]),
-                      label=names[i])
+                _line(ax[r, 0], tr["t"], tr[f"{ch}_ref"] - tr[ch], **_kw(names[i]))
             ax[r, 0].set(ylabel=f"e_{ch} [m]")
-        ax[0, 0].legend(loc="best", ncols=3)
+        _mark_events(ax[:, 0], events, legend=True)
+        ax[0, 0].legend(loc="best", ncols=4)
         ax[2, 0].set(xlabel="t [s]")
-        figs.append(("Position errors, reference minus position.", to_svg(fig)))
+        figs.append(("Position errors, reference minus position." + note, to_svg(fig)))
 
-        fig, ax = _figure(3)
+        fig, ax = _figure(3, sharex=True)
         for r, ch in enumerate(("roll", "pitch", "yaw")):
             for i, tr in enumerate(traces):
-                c = color(names[i])
-                _line(ax[r, 0], tr["t"], tr[ch], color=c, label=f"{names[i]}")
-                _line(ax[r, 0], tr["t"], tr[f"{ch}_cmd"], color=c, linestyle=":", linewidth=0.8)
-            ax[r, 0].set(ylabel=f"{ch} [rad]")
-        ax[0, 0].legend(loc="best", ncols=3)
+                _line(ax[r, 0], tr["t"], tr[f"{ch}_cmd"] - tr[ch], **_kw(names[i]))
+            ax[r, 0].set(ylabel=f"e_{ch} [rad]")
+        _mark_events(ax[:, 0], events, legend=True)
+        ax[0, 0].legend(loc="best", ncols=4)
         ax[2, 0].set(xlabel="t [s]")
-        figs.append(("Attitude (solid) against the commanded, filtered attitude (dotted).",
+        figs.append(("Attitude errors: commanded (filtered) attitude minus attitude." + note,
                      to_svg(fig)))
 
-        fig, ax = _figure(4, len(traces), height=1.5)
+        fig, ax = _figure(4, len(traces), height=1.6, sharex=True)
         units = ("N", "N m", "N m", "N m")
         for j, tr in enumerate(traces):
+            c = color(names[j])
             for r in range(4):
-                _line(ax[r, j], tr["t"], tr[f"U{r + 1}"], color=color(names[j]),
-                      label="commanded U")
-                _line(ax[r, j], tr["t"], tr[f"u{r + 1}"], color="#555555", linestyle="--",
-                      linewidth=0.7, label="applied u")
-                ax[r, j].set(ylabel=f"U{r + 1} [{units[r]}]" if j == 0 else "")
+                a = ax[r, j]
+                tb, lo, hi, mean = _envelope(tr["t"], tr[f"U{r + 1}"])
+                a.fill_between(tb, lo, hi, color=c, alpha=0.3, linewidth=0,
+                               label="commanded U: range")
+                a.plot(tb, mean, color=c, linewidth=1.0, label="commanded U: mean")
+                tb, _, _, applied = _envelope(tr["t"], tr[f"u{r + 1}"])
+                a.plot(tb, applied, color="#000000", linewidth=0.9, linestyle="--",
+                       label="applied u: mean")
+                a.set(ylabel=f"U{r + 1} [{units[r]}]" if j == 0 else "")
             ax[0, j].set(title=names[j])
             ax[3, j].set(xlabel="t [s]")
+            _mark_events(ax[:, j], events)
         ax[0, 0].legend(loc="best")
-        figs.append(("Control inputs: commanded by the controller and applied after the fault "
-                     "(u = rho U + alpha f).", to_svg(fig)))
+        figs.append(("Control inputs: the band is the range the commanded input U covers in "
+                     f"each of {BINS} time bins (a wide band is chattering), the solid line its "
+                     "mean, the dashed line the mean applied input after the fault "
+                     "(u = ρ U + α f)." + note, to_svg(fig)))
 
         if "ndo-smc" in names:
             k = names.index("ndo-smc")
             tr = traces[k]
-            fig, ax = _figure(3, 2, height=1.5)
+            fig, ax = _figure(3, 2, height=1.6, sharex=True)
             for n, ch in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
                 a = ax[n % 3, n // 3]
-                _line(a, tr["t"], tr[f"D_{ch}"], color="#888888", label="true D")
-                _line(a, tr["t"], tr[f"Dhat_{ch}"], color=COLORS["ndo-smc"], label="estimate")
-                a.set(ylabel=f"D_{ch}")
+                tb, lo, hi, mean = _envelope(tr["t"], tr[f"D_{ch}"])
+                a.fill_between(tb, lo, hi, color="#777777", alpha=0.3, linewidth=0,
+                               label="true D: range")
+                a.plot(tb, mean, color="#333333", linewidth=1.0, label="true D: mean")
+                _line(a, tr["t"], tr[f"Dhat_{ch}"], color=COLORS["ndo-smc"],
+                      linestyle="-.", label="estimate D̂")
+                a.set(ylabel=f"D_{ch} [{_UNITS[ch]}]")
+                _mark_events([a], events)
             ax[0, 0].legend(loc="best")
             ax[2, 0].set(xlabel="t [s]")
             ax[2, 1].set(xlabel="t [s]")
-            figs.append(("NDO-SMC: true lumped disturbance D (what the nominal model leaves out, "
-                         "m/s^2 and rad/s^2) against the observer's estimate.", to_svg(fig)))
+            figs.append(("NDO-SMC: true lumped disturbance D (what the nominal model leaves out; "
+                         "its range and mean per time bin, as for the inputs) against the "
+                         "observer's estimate D̂." + note, to_svg(fig)))
     return figs
 
 
@@ -166,36 +248,66 @@ def _thin(x, y, points=2 * BINS):
     return x[::step], y[::step]
 
 
-def bode_figures(bode):
-    """Bode plots of the loops and of the observers: list of ``(caption, svg)``."""
+def _margin_marks(ax_mag, ax_ph, w, mag, ph, margins, c):
+    """Gain margin (at the phase crossovers) and phase margin (at the gain crossover)."""
+    if not margins or not margins.get("linear_model"):
+        return
+    wc = margins.get("crossover_rad_s")
+    if wc is not None and np.isfinite(wc):
+        p = np.interp(np.log(wc), np.log(w), ph)
+        ax_ph.vlines(wc, -180, p, color=c, linewidth=1.6)
+        ax_ph.plot([wc], [p], "o", color=c, markersize=4)
+    for wp in margins.get("phase_crossover_rad_s") or []:
+        if w[0] <= wp <= w[-1]:
+            m = np.interp(np.log(wp), np.log(w), mag)
+            ax_mag.vlines(wp, m, 0, color=c, linewidth=1.6)
+            ax_mag.plot([wp], [m], "v", color=c, markersize=4)
+
+
+def bode_figures(bode, margins=None):
+    """Bode plots of the loops and of the observers: list of ``(caption, svg)``.
+
+    ``margins`` is the ``loops`` document of ``ftc linear`` of the same scenario; its
+    crossovers give the margin markers.
+    """
     import matplotlib
 
     figs = []
+    margins = margins or {}
     with matplotlib.rc_context(_RC):
         loops = bode.get("loops", {})
-        if loops:
-            fig, ax = _figure(2, len(loops), height=1.9)
-            for j, (ch, by_ctrl) in enumerate(loops.items()):
-                for name, (w, mag, ph) in by_ctrl.items():
-                    ax[0, j].semilogx(w, mag, color=color(name), label=name)
-                    ax[1, j].semilogx(w, ph, color=color(name))
+        groups = [("position", [c for c in ("x", "y", "z") if c in loops]),
+                  ("attitude", [c for c in ("roll", "pitch", "yaw") if c in loops])]
+        for title, channels in groups:
+            if not channels:
+                continue
+            fig, ax = _figure(2, len(channels), height=2.1, sharex=True)
+            for j, ch in enumerate(channels):
+                for name, (w, mag, ph) in loops[ch].items():
+                    ax[0, j].semilogx(w, mag, **_kw(name))
+                    ax[1, j].semilogx(w, ph, color=color(name), linestyle=style(name))
+                    _margin_marks(ax[0, j], ax[1, j], w, mag, ph,
+                                  margins.get(ch, {}).get(name), color(name))
                 ax[0, j].axhline(0, color="k", linewidth=0.5)
                 ax[1, j].axhline(-180, color="k", linewidth=0.5)
                 ax[0, j].set(title=f"loop {ch}", ylabel="|L| [dB]" if j == 0 else "")
-                ax[1, j].set(xlabel="omega [rad/s]", ylabel="phase [deg]" if j == 0 else "")
+                ax[1, j].set(xlabel="ω [rad/s]", ylabel="phase [deg]" if j == 0 else "")
             ax[0, 0].legend(loc="best")
-            figs.append(("Loop transfer functions broken at the plant input (switching terms "
-                         "dropped).", to_svg(fig)))
+            figs.append((f"Loop transfer functions of the {title} channels, broken at the plant "
+                         "input (switching terms dropped). Markers: phase margin (vertical bar "
+                         "from −180° at the gain crossover) and gain margin (bar up to 0 dB at "
+                         "a phase crossover).", to_svg(fig)))
         obs = bode.get("observer", {})
         if obs:
-            fig, ax = _figure(1, 1, height=2.2)
-            for name, (w, mag, _) in obs.items():
-                ax[0, 0].semilogx(w, mag, label=f"{name} observer")
+            fig, ax = _figure(1, 1, height=2.6)
+            for k, (name, (w, mag, _)) in enumerate(obs.items()):
+                ax[0, 0].semilogx(w, mag, color=("#332288", "#117733")[k % 2],
+                                  linestyle=("-", "--")[k % 2], label=f"{name} observer")
             ax[0, 0].axhline(-3, color="k", linewidth=0.5, linestyle=":")
-            ax[0, 0].axvspan(0.3, 0.7, color="#ffcc00", alpha=0.3,
+            ax[0, 0].axvspan(0.3, 0.7, color="#DDCC77", alpha=0.4,
                              label="paper's disturbances (0.3-0.7 rad/s)")
-            ax[0, 0].set(xlabel="omega [rad/s]", ylabel="|Dhat / D| [dB]", ylim=(-60, 5))
+            ax[0, 0].set(xlabel="ω [rad/s]", ylabel="|D̂ / D| [dB]", ylim=(-60, 5))
             ax[0, 0].legend(loc="best")
-            figs.append(("Observer: estimate over true disturbance (linearised, stable sign).",
-                         to_svg(fig)))
+            figs.append(("Observer: estimate over true disturbance (linearised, stable sign); "
+                         "dotted: −3 dB.", to_svg(fig)))
     return figs

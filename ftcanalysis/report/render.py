@@ -15,28 +15,28 @@ import numpy as np
 from .. import __version__
 from .._config import to_toml
 from .._output import dumps, plain, write_atomic
-from . import paper
+from . import findings, paper
+from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .plots import bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
-           "versions"]
+           "versions", "data_files", "draw_all"]
 
 _LIBRARIES = ("numpy", "scipy", "numba", "sympy", "control", "jinja2", "matplotlib")
 _READINGS = (
-    ("Observer sign", "The printed damping term +a2 tanh(w2 Dhat / R) gives the linearised "
-     "observer a trace +R a2 w2 > 0; the toolkit uses the stable -a2 form."),
+    ("Observer sign", "The printed damping term +a₂ tanh(w₂ D̂ / R) gives the linearised "
+     "observer a trace +R a₂ w₂ > 0; the toolkit uses the stable −a₂ form."),
     ("Observer variable", "The position NDO is printed with positions; it tracks the channel's "
      "velocity, as the general form says."),
-    ("Observer range", "With a1 = a2 the estimate's rate is at most R^2 (a1 - a2 tanh(w2 Dhat / "
+    ("Observer range", "With a₁ = a₂ the estimate's rate is at most R² (a₁ − a₂ tanh(w₂ D̂ / "
      "R)): large lumped disturbances are reached only slowly, if at all."),
     ("Trajectory", "Not given: a helix from the origin, r = 1 m, period 20 s, climb 0.1 m/s "
      "with a 2 s start, yaw 0, 40 s."),
     ("Baselines", "PID gains are not given: the toolkit's cascade PID with feed-forward and a "
      "clamped integrator; 'SMC' is the sliding-mode law with the observer off."),
     ("Cascade", "Virtual accelerations become thrust and desired roll / pitch; a second-order "
-     "command filter gives the attitude references and their derivatives."),
-    ("Claims", "The paper's tables are set beside the toolkit's numbers below, not tuned to "
-     "them."),
+     "command filter, started at the measured attitude with zero rate, gives the attitude "
+     "references and their derivatives."),
 )
 
 
@@ -49,40 +49,53 @@ def template_dir():
     raise FileNotFoundError("report templates not found (templates/report.html.j2)")
 
 
-def _position_rmse(run):
-    r = run["metrics"]["rmse"]
-    return float(np.sqrt(sum(r[c] ** 2 for c in "xyz")))
-
-
 def summary_rows(study):
-    """Rows ``(scenario, controller, status, t_end, 3-D RMSE, x, y, z, note)`` of the summary."""
+    """One dict per run: ``scenario, controller, status, t_end, rank`` (None when diverged),
+    ``rmse_3d_after`` (3-D position RMSE after the transient, m), ``rmse_3d`` (whole run),
+    ``after`` (the after-transient x, y, z RMSE) and ``note``.
+
+    Survivors are ranked by ``rmse_3d_after``; a diverged run shows its status and time and no
+    RMSE (its errors up to the divergence say nothing about tracking).
+    """
     rows = []
     for i, s in enumerate(study.scenarios):
         runs = study.runs(i)
+        ranks = findings.rank_runs(runs)
         ok = [r for r in runs if r["status"] == "ok"]
-        best = min(ok, key=_position_rmse) if ok else None
+        best = min((findings.position_rmse(r) for r in ok), default=None)
         for r in runs:
-            m = r["metrics"]["rmse"]
-            note = ""
+            row = {"scenario": s.name, "controller": r["controller"], "status": r["status"],
+                   "t_end": r["t_end"], "rank": ranks[r["controller"]], "rmse_3d_after": None,
+                   "rmse_3d": None, "after": None, "note": ""}
             if r["status"] != "ok":
-                note = f"diverged ({r['status']}) at {r['t_end']:.3f} s"
-            elif r is best:
-                note = "best"
-            elif best is not None and _position_rmse(best) > 0:
-                note = f"{_position_rmse(r) / _position_rmse(best):.3g}x the best"
-            rows.append((s.name, r["controller"], r["status"], r["t_end"], _position_rmse(r),
-                         m["x"], m["y"], m["z"], note))
+                row["note"] = f"diverged ({r['status']}) at {r['t_end']:.3f} s: not ranked"
+            else:
+                window = findings._window(r)
+                row["rmse_3d_after"] = findings.position_rmse(r)
+                row["rmse_3d"] = findings.position_rmse(r, r["metrics"])
+                row["after"] = window["rmse"]
+                if row["rank"] == 1:
+                    row["note"] = "best" if len(ok) > 1 else "the only survivor"
+                elif best:
+                    row["note"] = f"{row['rmse_3d_after'] / best:.3g}x the best"
+            rows.append(row)
     return rows
 
 
-def metrics_document(study):
-    """The ``metrics.json`` document: per scenario the runs as ``ftc compare --json`` prints
-    them, the failed symbolic conditions and the linear margins. No timings (reproducible)."""
-    doc = {"toolkit": {"name": "ftcanalysis", "version": __version__}, "scenarios": []}
+def metrics_document(study, claims=None):
+    """The ``metrics.json`` document: the paper's ``claims`` with their verdicts, then per
+    scenario the runs as ``ftc compare --json`` prints them with their ``rank`` (None for a
+    diverged run), the failed symbolic conditions and the linear margins. No timings
+    (reproducible)."""
+    claims = findings.claims(study) if claims is None else claims
+    doc = {"toolkit": {"name": "ftcanalysis", "version": __version__}, "claims": claims,
+           "scenarios": []}
     for i, s in enumerate(study.scenarios):
+        runs = study.runs(i)
+        ranks = findings.rank_runs(runs)
         doc["scenarios"].append({
             "scenario": s.name,
-            "runs": study.runs(i),
+            "runs": [{**r, "rank": ranks[r["controller"]]} for r in runs],
             "conditions_failed": [c["id"] for c in study.checks[i]["conditions"]
                                   if not c["holds"]],
             "linear": {"loops": study.linear[i]["loops"],
@@ -145,7 +158,9 @@ def _paper_tables(study):
 
 
 def _notes(study):
-    """Each reading of the paper with what the study measured about it."""
+    """Each reading of the paper with what the study measured about it: ``(measured, left
+    out)``, ``measured`` a list of ``(title, reading, measurement)`` and ``left out`` the
+    titles of the readings that no scenario of the study measures."""
     measured = {}
     i = _find(study, "paper-fault-printed")
     r = _run(study, "paper-fault-printed", "ndo-smc")
@@ -160,14 +175,14 @@ def _notes(study):
         res = study.results[i]
         k = res.controllers.index("ndo-smc")
         tr = res.trace(k)
-        late = tr["t"] >= study.scenarios[i].transient
+        late = tr["t"] >= study.scenarios[i].steady_from
         if res.status[k] == "ok" and late.any():
             rms = {c: np.sqrt(np.mean((tr[f"D_{c}"] - tr[f"Dhat_{c}"])[late] ** 2))
                    for c in ("x", "y", "z", "roll", "pitch", "yaw")}
             err = ", ".join(f"{c} {v:.3g}" for c, v in rms.items())
             measured["Observer variable"] = (
-                "paper-fault-accel, NDO-SMC, RMS of D - Dhat after the transient "
-                f"(m/s^2, rad/s^2): {err}.")
+                "paper-fault-accel, NDO-SMC, RMS of D − D̂ after the transient "
+                f"(m/s², rad/s²): {err}.")
     i = _find(study, "paper-fault")
     if i is not None:
         doc = study.checks[i]
@@ -177,32 +192,81 @@ def _notes(study):
         div = ", ".join(f"{r['controller']} at {r['t_end']:.2f} s" for r in study.runs(i)
                         if r["status"] != "ok")
         measured["Observer range"] = (
-            f"paper-fault: constant lumped disturbance at hover {need} rad/s^2 against "
-            f"{rng:.3g} rad/s^2 reachable in {study.scenarios[i].duration:g} s. "
+            f"paper-fault: constant lumped disturbance at hover {need} rad/s² against "
+            f"{rng:.3g} rad/s² reachable in {study.scenarios[i].duration:g} s. "
             + (f"Diverged: {div}." if div else "No run diverged."))
-    r = _run(study, "paper-nominal", "ndo-smc")
-    if r is not None:
-        m = r["metrics"]
-        measured["Trajectory"] = (
-            f"paper-nominal, NDO-SMC: x RMSE {m['rmse']['x']:.3g} m over the run, "
-            f"{_fmt(m['after_transient']['rmse']['x'])} m after the transient: the helix starts "
-            "at 0.31 m/s while the vehicle is at rest. Thrust chattering with sign switching: "
-            f"{m['chattering']['u1']:.4g} N/s.")
+    i = _find(study, "paper-nominal")
+    if i is not None:
+        runs = study.runs(i)
+        measured["Trajectory"] = "paper-nominal, x RMSE over the run / after the transient: " \
+            + "; ".join(f"{r['controller']} {_fmt(r['metrics']['rmse']['x'])} / "
+                        f"{_fmt(r['metrics']['after_transient']['rmse']['x'])} m"
+                        for r in runs) + "."
         measured["Cascade"] = (
             "paper-nominal, attitude RMSE against the filtered command (rad): "
             + "; ".join(f"{c['controller']} "
                         + ", ".join(f"{a} {c['metrics']['rmse'][a]:.2g}"
                                     for a in ("roll", "pitch", "yaw"))
-                        for c in study.runs(_find(study, "paper-nominal"))) + ".")
+                        for c in runs) + ".")
     i = _find(study, "step-nominal")
     if i is not None:
         measured["Baselines"] = "step-nominal (to (1, 1, 1) m): " + "; ".join(
             f"{r['controller']} overshoot x {_fmt(r['metrics']['overshoot_percent']['x'])} %, "
             f"settling {_fmt(r['metrics']['settling_time']['x'])} s" for r in study.runs(i)) + "."
-    measured["Claims"] = "See 'Paper against toolkit'."
-    return [(title, text, measured.get(title, "Not measured in this study (its scenario is "
-                                       "not among the report's scenarios)."))
-            for title, text in _READINGS]
+    done = [(title, text, measured[title]) for title, text in _READINGS if title in measured]
+    return done, [title for title, _ in _READINGS if title not in measured]
+
+
+#: Labels (HTML) and units of the numbers of the symbolic conditions.
+_VALUE_LABELS = {
+    "c1": ("c₁", ""), "c0": ("c₀", ""), "required": ("|D| needed", ""),
+    "reach_time_s": ("T<sub>reach</sub>", "s"), "reachable_range": ("|D| reachable", ""),
+    "eps": ("ε", ""), "sup_dtilde": ("sup |D̃|", ""), "M": ("M", "1/s"),
+    "reaching_time_bound_s": ("T bound", "s"), "s_bound": ("|s| bound", ""),
+    "error_bound_rad": ("error bound", "rad"),
+}
+
+
+def _condition_table(study):
+    """The symbolic conditions once: ``(ids, rows)``, each row ``(condition, cells)`` with a
+    cell ``(holds, [(label, number, unit)])`` per scenario (None where it is not evaluated)."""
+    from markupsafe import Markup
+
+    order, first = [], {}
+    for doc in study.checks:
+        for c in doc["conditions"]:
+            if c["id"] not in first:
+                order.append(c["id"])
+                first[c["id"]] = c
+    rows = []
+    for cid in order:
+        cells = []
+        for doc in study.checks:
+            c = next((c for c in doc["conditions"] if c["id"] == cid), None)
+            if c is None:
+                cells.append(None)
+                continue
+            numbers = [(Markup(_VALUE_LABELS.get(k, (k, ""))[0]), v,
+                        _VALUE_LABELS.get(k, (k, ""))[1])
+                       for k, v in c["values"].items() if isinstance(v, (int, float))]
+            cells.append((c["holds"], numbers))
+        rows.append((first[cid], cells))
+    return rows
+
+
+def _slug(name):
+    return "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in name).strip(".") or "x"
+
+
+def data_files(study):
+    """Relative paths of the data written beside the page: ``{"scenarios": [toml per
+    scenario], "traces": [[csv per run] per scenario]}``."""
+    out = {"scenarios": [], "traces": []}
+    for i, s in enumerate(study.scenarios):
+        base = f"data/{i + 1:02d}-{_slug(s.name)}"
+        out["scenarios"].append(f"{base}.toml")
+        out["traces"].append([f"{base}/{_slug(c)}.csv" for c in study.results[i].controllers])
+    return out
 
 
 def _mathml(inner):
@@ -221,6 +285,7 @@ def environment():
                              keep_trailing_newline=True)
     env.filters["num"] = _fmt
     env.filters["mathml"] = _mathml
+    env.filters["anchor"] = findings.anchor
     return env
 
 
@@ -235,54 +300,121 @@ def versions():
     return out
 
 
+def _call(job):
+    func, args = job
+    return func(*args)
+
+
+def draw_all(jobs, workers=None):
+    """``[func(*args) for func, args in jobs]``, drawn in up to ``workers`` forked processes
+    (default: the usable cores; matplotlib is CPU-bound and holds the GIL). Falls back to this
+    process where ``fork`` is not available. The results do not depend on the split (the SVGs
+    are deterministic)."""
+    import multiprocessing as mp
+
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    workers = min(workers, len(jobs))
+    if workers < 2 or "fork" not in mp.get_all_start_methods():
+        return [_call(job) for job in jobs]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+        return list(pool.map(_call, jobs))
+
+
+def _period(study, i):
+    t = study.results[i].trace(0)["t"]
+    return float(t[1] - t[0]) if len(t) > 1 else None
+
+
+def _step_rows(study):
+    """``(scenario, [run, ...])`` of the scenarios with a set-point (step) reference."""
+    out = []
+    for i, s in enumerate(study.scenarios):
+        runs = [r for r in study.runs(i)
+                if any(v is not None for v in r["metrics"]["overshoot_percent"].values())]
+        if runs:
+            out.append((s, runs))
+    return out
+
+
 def render_report(study, out_dir, progress=None):
-    """Render the study into ``out_dir/index.html`` and ``out_dir/metrics.json``.
+    """Render the study into ``out_dir``: ``index.html``, ``metrics.json`` and ``data/`` (each
+    scenario as TOML, each run's traces as CSV).
 
     Returns
     -------
     dict
-        Paths written and the wall time of the plotting and rendering stages (s).
+        Paths written (``index``, ``metrics``), the wall time of the plotting and rendering
+        stages (``timings``, s) and the ``claims`` with their verdicts.
     """
     from markupsafe import Markup
 
     say = progress or (lambda message: None)
     t0 = time.perf_counter()
     say("plotting")
+    files = data_files(study)
+    claims = findings.claims(study)
+    margins = study.linear[0]["loops"] if study.linear else {}
+    drawn = draw_all([(scenario_figures, (s, study.results[i]))
+                      for i, s in enumerate(study.scenarios)]
+                     + [(bode_figures, (study.bode, margins))])
     sections = []
     for i, s in enumerate(study.scenarios):
-        figures = [(cap, Markup(svg)) for cap, svg in scenario_figures(s, study.results[i])]
-        sections.append({"scenario": s, "runs": study.runs(i), "figures": figures})
-    bode = [(cap, Markup(svg)) for cap, svg in bode_figures(study.bode)]
+        figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]
+        runs = study.runs(i)
+        ranks = findings.rank_runs(runs)
+        sections.append({"scenario": s, "runs": [{**r, "rank": ranks[r["controller"]]}
+                                                 for r in runs],
+                         "figures": figures, "anchor": findings.anchor(s.name),
+                         "toml": files["scenarios"][i], "trace_period": _period(study, i),
+                         "traces": list(zip(study.results[i].controllers, files["traces"][i]))})
+    bode = [(cap, Markup(svg)) for cap, svg in drawn[-1]]
     t1 = time.perf_counter()
     say("rendering")
     env = environment()
     sources, tables = _paper_tables(study)
+    notes, left_out = _notes(study)
     timings = dict(study.timings)
     context = {
         "title": "ftcanalysis report",
+        "claims": claims,
         "summary": summary_rows(study),
+        "steps": _step_rows(study),
         "scenarios": study.scenarios,
         "paper_sources": sources,
         "paper_tables": tables,
-        "notes": _notes(study),
+        "notes": notes,
+        "notes_left_out": left_out,
         "checks": list(zip(study.scenarios, study.checks)),
+        "conditions": _condition_table(study),
         "identities": study.checks[0]["identities"] if study.checks else [],
         "linear": list(zip(study.scenarios, study.linear)),
         "bode": bode,
         "sections": sections,
         "versions": versions(),
-        "manifest": [(s, to_toml(s.to_dict())) for s in study.scenarios],
+        "manifest": [(s, to_toml(s.to_dict()), files["scenarios"][i])
+                     for i, s in enumerate(study.scenarios)],
         "timings": timings,
+        "settling_band": SETTLING_BAND,
+        "rise_fraction": RISE_FRACTION,
     }
     timings["plotting"] = t1 - t0
     timings["rendering"] = None          # not known while the page is being rendered
     html = env.get_template("report.html.j2").render(**context)
-    timings = {**timings, "rendering": time.perf_counter() - t1}
+    t2 = time.perf_counter()
+    say("writing data")
     os.makedirs(out_dir, exist_ok=True)
+    for i, s in enumerate(study.scenarios):
+        write_atomic(os.path.join(out_dir, files["scenarios"][i]), to_toml(s.to_dict()))
+        for k, path in enumerate(files["traces"][i]):
+            study.results[i].to_csv(os.path.join(out_dir, path), k)
+    timings = {**timings, "rendering": t2 - t1, "writing data": time.perf_counter() - t2}
     for stale in Path(out_dir).glob(".tmp-*"):     # left by a run that was killed mid-write
         stale.unlink(missing_ok=True)
     metrics_path = os.path.join(out_dir, "metrics.json")
     index_path = os.path.join(out_dir, "index.html")
-    write_atomic(metrics_path, dumps(metrics_document(study)))
+    write_atomic(metrics_path, dumps(metrics_document(study, claims)))
     write_atomic(index_path, html)
-    return {"index": index_path, "metrics": metrics_path, "timings": timings}
+    return {"index": index_path, "metrics": metrics_path, "timings": timings, "claims": claims}

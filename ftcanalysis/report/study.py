@@ -20,7 +20,7 @@ __all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "BODE_CHANNELS"]
 DEFAULT_SCENARIOS = ("paper-nominal", "paper-fault", "paper-fault-accel", "paper-fault-printed",
                      "step-nominal")
 #: Channels whose loops get Bode plots.
-BODE_CHANNELS = ("x", "z", "roll")
+BODE_CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 TRACE_EVERY = 10
 
 
