@@ -218,7 +218,8 @@ def check(scenario, trace=None):
     from ..model.symbolic import difference
 
     same = all(d == 0 for d in difference())
-    conditions.append(_cond("model.newton_euler", same, sp.Eq(sp.Symbol("fderived") - sp.Symbol("fpaper"), 0),
+    difference_expr = sp.Eq(sp.Symbol("fderived") - sp.Symbol("fpaper"), 0)
+    conditions.append(_cond("model.newton_euler", same, difference_expr,
                             "Newton-Euler (ZYX rotation, body thrust, linear drag, Euler rates "
                             "as body rates) minus the paper's six equations simplifies to "
                             "zero" if same else "the derivation differs from the paper"))

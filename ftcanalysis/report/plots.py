@@ -132,7 +132,7 @@ def _events(scenario):
 
 def _mark_events(axes, events, legend=False):
     for a in axes:
-        for k, (t, label, c) in enumerate(events):
+        for t, label, c in events:
             a.axvline(t, color=c, linewidth=1.0, linestyle=(0, (1, 2)),
                       label=label if legend and a is axes[0] else None)
 
