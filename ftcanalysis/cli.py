@@ -505,16 +505,24 @@ def _cmd_sweep(args):
         print(dumps(outcome.summary), end="")
         return 0
     s = outcome.summary
+    def interval(ci):
+        return "-" if ci is None else f"{_fmt(ci[0], 3)}-{_fmt(ci[1], 3)}"
+
     rows = [[c, d["runs"], d["diverged"], d["failed"], _fmt(d["failure_rate"], 3),
-             _fmt(d["rmse_mean"]), _fmt(d["rmse_median"]), _fmt(d["rmse_cvar95"])]
+             interval(d["failure_rate_ci95"]), _fmt(d["rmse_mean"]), _fmt(d["rmse_median"]),
+             _fmt(d["rmse_cvar95"])]
             for c, d in s["controllers"].items()]
     print(f"sweep {spec.name}: {outcome.total} runs ({outcome.ran} run now), failure threshold "
           f"{spec.failure_threshold} m\n")
-    print(_table(["controller", "runs", "diverged", "failed", "failure_rate", "rmse_mean[m]",
-                  "rmse_median[m]", "rmse_cvar95[m]"], rows))
-    for axis in s["axes"]:
-        env = ", ".join(f"{c} from {_fmt(v)}" for c, v in axis["envelope"].items())
-        print(f"\nno failure along {axis['key']} (up to its top value): {env}")
+    print(_table(["controller", "runs", "diverged", "failed", "failure_rate", "95%_exact",
+                  "rmse_mean[m]", "rmse_median[m]", "rmse_cvar95[m]"], rows))
+    from .report.sweep import envelope_sentences
+
+    sentences = envelope_sentences(spec, s)
+    if sentences:
+        print()
+        for sentence in sentences:
+            print(sentence)
     print(f"\nwrote {outcome.store}, {outcome.csv} and {outcome.html}")
     return 0
 

@@ -264,7 +264,7 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
     if html:
         from ..report.sweep import render_sweep
 
-        html_path = render_sweep(spec, summary, out_dir)
+        html_path = render_sweep(spec, summary, out_dir, rows, store.columns)
     timings["total"] = time.perf_counter() - t0
     return SweepOutcome(store=store_path, csv=csv_path, html=html_path,
                         total=len(spec.runs()), ran=len(todo), summary=summary,

@@ -2,8 +2,10 @@
 
 A run *fails* when it diverged or its 3-D position RMSE (root of the summed squared x, y, z RMSE)
 is above the sweep's ``failure_threshold``. Per controller: failure rate; mean, median and
-CVaR95 (mean of the worst 5 %) of the position RMSE of the runs that did not diverge; with two
-or more seeds, 95 % confidence intervals over seeds (Student t on the per-seed values). Per axis,
+CVaR95 (mean of the worst 5 %) of the position RMSE of the runs that did not diverge; the
+failure rate's exact (Clopper-Pearson) binomial 95 % interval over the runs; with two or more
+seeds, a 95 % confidence interval of the mean RMSE over seeds (Student t on the per-seed
+values). Per axis,
 the failure fraction at each value (over the other axes and the seeds), and the envelope: the
 smallest value from which the controller fails no run up to the top of the axis.
 """
@@ -43,6 +45,16 @@ def _ci(per_seed):
     return [float(per_seed.mean() - half), float(per_seed.mean() + half)]
 
 
+def _binomial_ci(failed, runs, level=0.95):
+    """Exact (Clopper-Pearson) interval of a failure rate, or None without runs."""
+    if runs == 0:
+        return None
+    from scipy import stats
+
+    ci = stats.binomtest(int(failed), int(runs)).proportion_ci(level, method="exact")
+    return [float(ci.low), float(ci.high)]
+
+
 def summarize(spec, rows, columns):
     """Summary document of a sweep's rows (see the module docstring)."""
     rmse = position_rmse_column(rows, columns)
@@ -66,10 +78,9 @@ def summarize(spec, rows, columns):
             "rmse_cvar95": _cvar(vals),
         }
         unique_seeds = sorted(set(seeds[m].tolist()))
-        doc["failure_rate_ci95"] = doc["rmse_mean_ci95"] = None
+        doc["failure_rate_ci95"] = _binomial_ci(doc["failed"], doc["runs"])
+        doc["rmse_mean_ci95"] = None
         if len(unique_seeds) > 1:
-            doc["failure_rate_ci95"] = _ci([failed[m & (seeds == s)].mean()
-                                            for s in unique_seeds])
             doc["rmse_mean_ci95"] = _ci([rmse[ok & (seeds == s)].mean()
                                          if (ok & (seeds == s)).any() else math.nan
                                          for s in unique_seeds])

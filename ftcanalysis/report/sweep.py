@@ -11,7 +11,7 @@ from ..scenarios import Scenario
 from .plots import _figure, color, to_svg
 from .render import environment, versions
 
-__all__ = ["render_sweep", "linear_rho_min"]
+__all__ = ["render_sweep", "linear_rho_min", "envelope_sentences"]
 
 
 def linear_rho_min(spec, key):
@@ -42,13 +42,78 @@ def linear_rho_min(spec, key):
     return out
 
 
-def _figures(spec, summary):
+def envelope_sentences(spec, summary):
+    """One plain sentence per axis and controller saying where no run fails."""
+    out = []
+    for axis in summary["axes"]:
+        values = axis["values"]
+        numeric = all(isinstance(v, (int, float)) for v in values)
+        top = max(values) if numeric else None
+        for c in spec.controllers:
+            frac = axis["failure_fraction"][c]
+            low = axis["envelope"][c]
+            if not numeric:
+                safe = [str(v) for v, f in zip(values, frac) if f == 0]
+                out.append(f"{c}: no failure at {', '.join(safe)} of {axis['key']}." if safe
+                           else f"{c}: some run fails at every value of {axis['key']}.")
+            elif low is None:
+                out.append(f"{c}: some run fails at every value of {axis['key']} tried "
+                           f"(up to {top:g}).")
+            elif low == min(values):
+                out.append(f"{c}: no run fails anywhere on {axis['key']} "
+                           f"({min(values):g} to {top:g}).")
+            else:
+                out.append(f"{c}: no run fails for {axis['key']} from {low:g} up to {top:g}; "
+                           "below that some do.")
+    return out
+
+
+def _ecdf_figure(spec, rows, columns):
+    """ECDF of the position RMSE of the runs that did not diverge, per controller (and per
+    case when there are at most six)."""
+    from ..batch.summary import position_rmse_column
+
+    rmse = position_rmse_column(rows, columns)
+    ctrl = [r[columns.index("controller")] for r in rows]
+    status = [r[columns.index("status")] for r in rows]
+    case = [r[columns.index("case_index")] for r in rows]
+    cases = sorted(set(case))
+    per_case = len(cases) <= 6
+    fig, ax = _figure(1, 1, height=3.0)
+    a = ax[0, 0]
+    styles = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
+    for c in spec.controllers:
+        groups = [(k, [v for v, cc, st, kk in zip(rmse, ctrl, status, case)
+                       if cc == c and st == "ok" and kk == k and np.isfinite(v)])
+                  for k in cases] if per_case else [(None, [
+                      v for v, cc, st in zip(rmse, ctrl, status)
+                      if cc == c and st == "ok" and np.isfinite(v)])]
+        for n, (k, vals) in enumerate(groups):
+            if not vals:
+                continue
+            x = np.sort(vals)
+            y = np.arange(1, len(x) + 1) / len(x)
+            label = c if k is None else f"{c}, case {k}"
+            a.step(x, y, where="post", color=color(c), linestyle=styles[n % len(styles)],
+                   label=label)
+    a.axvline(spec.failure_threshold, color="k", linewidth=0.8, linestyle="--",
+              label="failure threshold")
+    a.set(xscale="log", xlabel="3-D position RMSE [m]", ylabel="fraction of runs ≤ x",
+          ylim=(0, 1.02))
+    a.legend(loc="best", ncols=2)
+    return ("Distribution (ECDF) of the 3-D position RMSE over the seeds and cases of the runs "
+            "that did not diverge" + (", per case" if per_case else "") + ".", to_svg(fig))
+
+
+def _figures(spec, summary, rows=None, columns=None):
     import matplotlib
 
     from .plots import _RC
 
     figs = []
     with matplotlib.rc_context(_RC):
+        if rows:
+            figs.append(_ecdf_figure(spec, rows, columns))
         for axis in summary["axes"]:
             values = axis["values"]
             numeric = all(isinstance(v, (int, float)) for v in values)
@@ -95,13 +160,16 @@ def _figures(spec, summary):
     return figs
 
 
-def render_sweep(spec, summary, out_dir):
-    """Write ``out_dir/index.html`` for a sweep; returns its path."""
+def render_sweep(spec, summary, out_dir, rows=None, columns=None):
+    """Write ``out_dir/index.html`` for a sweep; returns its path.
+
+    ``rows`` and ``columns`` (the store's) add the distribution of the RMSE over the runs."""
     from markupsafe import Markup
 
-    figures = [(cap, Markup(svg)) for cap, svg in _figures(spec, summary)]
+    figures = [(cap, Markup(svg)) for cap, svg in _figures(spec, summary, rows, columns)]
     html = environment().get_template("sweep.html.j2").render(
-        spec=spec, summary=summary, figures=figures, versions=versions())
+        spec=spec, summary=summary, figures=figures, versions=versions(),
+        envelope=envelope_sentences(spec, summary))
     path = os.path.join(out_dir, "index.html")
     write_atomic(path, html)
     return path
