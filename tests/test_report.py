@@ -16,7 +16,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 SHORT = ["--scenario", "paper-fault", "--scenario", "step-nominal", "--set", "duration=3.0"]
-SECTIONS = ("summary", "paper", "notes", "symbolic", "linear", "nonlinear", "effort", "manifest")
+SECTIONS = ("findings", "summary", "steps", "paper", "notes", "symbolic", "linear", "nonlinear",
+            "effort", "manifest")
 
 
 def ftc(*args, cwd=ROOT, env=None):
@@ -42,8 +43,10 @@ def _browser():
     return sync_playwright
 
 
-def _open(page_path):
-    """Load a page in headless Chromium; returns (texts, problems, dialogs, counts)."""
+def _open(page_path, width=1280, screenshot=None):
+    """Load a page in headless Chromium ``width`` px wide; returns (texts, problems, dialogs,
+    counts). ``counts`` also has the page's ``scroll_width``, the id of the ``first_section``
+    and the number of ``visible_figures`` (an SVG with a non-empty box)."""
     sync_playwright = _browser()
     problems, dialogs = [], []
     with sync_playwright() as p:
@@ -52,7 +55,7 @@ def _open(page_path):
             executable_path=CHROMIUM, headless=True,
             args=["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run"])
-        page = browser.new_page()
+        page = browser.new_page(viewport={"width": width, "height": 900})
         page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: problems.append(str(e)))
         page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
@@ -66,26 +69,142 @@ def _open(page_path):
             "tables": page.locator("table").count(),
             "figures": page.locator("figure svg").count(),
             "math": page.locator("math").count(),
+            "scroll_width": page.evaluate("document.documentElement.scrollWidth"),
+            "first_section": page.evaluate("document.querySelector('section').id"),
+            "visible_figures": page.evaluate(
+                "[...document.querySelectorAll('figure svg')].filter(e => {"
+                " const r = e.getBoundingClientRect(); return r.width > 100 && r.height > 50;"
+                " }).length"),
         }
+        if screenshot:
+            page.screenshot(path=str(screenshot), full_page=False)
         text = page.inner_text("body")
         browser.close()
     external = [u for u in requests if not u.startswith("file://")]
     return text, problems + [f"external request: {u}" for u in external], dialogs, counts
 
 
-def test_default_report_in_headless_chromium(default_report):
+@pytest.mark.parametrize("width", [400, 1400])
+def test_default_report_in_headless_chromium(default_report, width, tmp_path):
+    """The page at a phone's and a desktop's width: findings first, every figure visible, no
+    horizontal overflow of the page (wide tables and figures scroll in their own box), no
+    console error, nothing fetched from outside."""
     out, proc = default_report
     assert "wrote" in proc.stdout and "best" in proc.stdout      # summary table and path
     assert "[1/5]" in proc.stderr                                 # progress
-    text, problems, dialogs, counts = _open(out / "index.html")
+    text, problems, dialogs, counts = _open(out / "index.html", width,
+                                            screenshot=tmp_path / f"report-{width}.png")
     assert problems == [] and dialogs == []
     assert counts["sections"] == list(SECTIONS)
-    assert counts["figures"] >= 5 * 5 + 2          # five per scenario, two Bode figures
-    assert counts["tables"] >= 20 and counts["math"] >= 50
-    for words in ("Paper against toolkit", "tilt-limit", "Observer range", "rho", "paper-fault"):
+    assert counts["first_section"] == "findings"
+    assert counts["scroll_width"] <= width
+    # four per scenario, a fifth where NDO-SMC flies, two loop Bode figures and the observer's
+    assert counts["figures"] >= 5 * 5 + 3
+    assert counts["visible_figures"] == counts["figures"]
+    assert counts["tables"] >= 20 and counts["math"] >= 20
+    for words in ("Findings", "Paper against toolkit", "tilt-limit", "Observer range", "ρ",
+                  "paper-fault", "refuted", "Step response"):
         assert words in text
     size = (out / "index.html").stat().st_size
     assert size < 6e6, size
+    assert (tmp_path / f"report-{width}.png").stat().st_size > 10_000
+
+
+def test_page_shows_mathematics_not_sympy_names(default_report):
+    """No SymPy identifier or ASCII polynomial in the visible text or in the MathML."""
+    out, _ = default_report
+    html = (out / "index.html").read_text()
+    for leak in ("Dtilde", "Vdot", "Dhat", "+ -", "sup|", "l^2", "T_reach(", "derived - printed",
+                 "tilt_limit", "<mi>duration</mi>"):
+        assert leak not in html, leak
+    assert "&#732;" in html or "D̃" in html          # D tilde as an accent
+
+
+def test_claims_are_computed_from_the_runs(default_report):
+    """Each claim's evidence agrees with the runs of metrics.json, and its verdict follows the
+    stated rule (holds on every scenario that tests it, refuted on none, partly otherwise)."""
+    import math
+
+    out, _ = default_report
+    doc = json.loads((out / "metrics.json").read_text())
+    runs = {s["scenario"]: {r["controller"]: r for r in s["runs"]} for s in doc["scenarios"]}
+
+    def pos(r):
+        return math.sqrt(sum(r["metrics"]["after_transient"]["rmse"][c] ** 2 for c in "xyz"))
+
+    claims = {c["id"]: c for c in doc["claims"]}
+    assert {"ndo-smc-lowest-error-under-faults", "pid-slower-more-overshoot",
+            "ndo-smc-minimal-chattering", "observer-estimates-disturbance",
+            "smc-worse-than-ndo-smc"} <= set(claims)
+    for c in doc["claims"]:
+        assert set(c) >= {"id", "claim", "scenario", "paper", "measured", "verdict", "reason"}
+        verdicts = {e["verdict"] for e in c["evidence"]}
+        want = ("not tested" if not verdicts else verdicts.pop() if len(verdicts) == 1
+                else "partly")
+        assert c["verdict"] == want, c["id"]
+        assert c["scenario"] == ", ".join(e["scenario"] for e in c["evidence"])
+    for e in claims["ndo-smc-lowest-error-under-faults"]["evidence"]:
+        ndo = runs[e["scenario"]]["ndo-smc"]
+        if ndo["status"] != "ok":
+            assert e["verdict"] == "refuted" and ndo["rank"] is None
+            continue
+        for name, value in e["values"]["position_rmse"].items():
+            assert value == pytest.approx(pos(runs[e["scenario"]][name]), rel=1e-12)
+        lowest = min(e["values"]["position_rmse"], key=e["values"]["position_rmse"].get)
+        assert runs[e["scenario"]][lowest]["rank"] == 1
+    paper_fault = claims["ndo-smc-lowest-error-under-faults"]["evidence"][0]
+    assert paper_fault["scenario"] == "paper-fault" and paper_fault["verdict"] == "refuted"
+    for e in claims["pid-fails-under-faults"]["evidence"]:
+        assert e["values"]["rmse"] == pytest.approx(
+            {c: runs[e["scenario"]]["pid"]["metrics"]["rmse"][c] for c in "xyz"}, rel=1e-12)
+    for e in claims["pid-slower-more-overshoot"]["evidence"]:
+        for name, t in e["values"]["settling_time"].items():
+            m = runs[e["scenario"]][name]["metrics"]["settling_time"]
+            assert t == max(v for v in m.values() if v is not None)
+    for e in claims["ndo-smc-minimal-chattering"]["evidence"]:
+        for name, chat in e["values"]["chattering"].items():
+            assert chat == runs[e["scenario"]][name]["metrics"]["chattering"]
+    # ranks: survivors 1..k by after-transient position RMSE, diverged runs None
+    for name, by in runs.items():
+        ok = sorted((r for r in by.values() if r["status"] == "ok"), key=pos)
+        assert [r["rank"] for r in ok] == list(range(1, len(ok) + 1)), name
+        assert all(r["rank"] is None for r in by.values() if r["status"] != "ok")
+
+
+def test_data_beside_the_page(default_report):
+    """Every relative link of the page names a file that was written; the scenario files load
+    back as the scenarios that ran and the traces have one column per trace name."""
+    from ftcanalysis.scenarios import load_scenario
+
+    out, _ = default_report
+    html = (out / "index.html").read_text()
+    links = set(re.findall(r'href="([^"#][^"]*)"', html))
+    assert "metrics.json" in links
+    assert {link for link in links if link.endswith(".csv")} and \
+        {link for link in links if link.endswith(".toml")}
+    for link in links:
+        assert (out / link).is_file(), link
+    doc = json.loads((out / "metrics.json").read_text())
+    tomls = sorted(link for link in links if link.endswith(".toml"))
+    for path, s in zip(tomls, doc["scenarios"]):
+        assert load_scenario(str(out / path)).name == s["scenario"]
+    first = next(link for link in sorted(links) if link.endswith(".csv"))
+    header = (out / first).read_text().splitlines()[0].split(",")
+    assert header[0] == "t" and "Dhat_x" in header or "U1" in header
+
+
+def test_user_scenario_report_has_no_repeated_placeholders(tmp_path):
+    """A report on a user's own scenario leaves out what needs the study's scenarios, once."""
+    mine = tmp_path / "mine.toml"
+    mine.write_text('name = "my-hover"\nbase = "paper-nominal"\nduration = 2.0\n'
+                    '[trajectory]\nkind = "hover"\nposition = [0.0, 0.0, 1.0]\n')
+    out = tmp_path / "out"
+    p = ftc("report", "--scenario", str(mine), "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    html = (out / "index.html").read_text()
+    assert "Not measured in this study" not in html
+    assert html.count("Not measured here") == 1
+    assert html.count("Left out") == 1
 
 
 def test_metrics_json_agrees_with_compare(default_report):
@@ -95,7 +214,9 @@ def test_metrics_json_agrees_with_compare(default_report):
     for name in ("paper-nominal", "paper-fault"):
         p = ftc("compare", "--scenario", name, "--json")
         assert p.returncode == 0
-        assert json.loads(p.stdout)["runs"] == by_name[name]["runs"]
+        ranked = by_name[name]["runs"]
+        assert json.loads(p.stdout)["runs"] == [{k: v for k, v in r.items() if k != "rank"}
+                                                for r in ranked]
 
 
 def test_user_text_is_escaped(tmp_path):
@@ -164,3 +285,18 @@ def test_wheel_ships_the_templates_and_reports_from_any_folder(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert (elsewhere / "reports" / "paper" / "index.html").is_file()
+
+
+def test_sweep_page_at_400_px(tmp_path):
+    """The sweep page on a phone: no horizontal overflow, its figures visible, no errors."""
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('name = "tiny"\nbase = "paper-fault-accel"\nseeds = 2\n'
+                     'controllers = ["pid", "ndo-smc"]\n[set]\nduration = 2.0\n'
+                     '[axes]\n"faults.rho[1]" = [0.5, 1.0]\n')
+    out = tmp_path / "out"
+    p = ftc("sweep", str(sweep), "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    text, problems, dialogs, counts = _open(out / "index.html", 400)
+    assert problems == [] and dialogs == []
+    assert counts["scroll_width"] <= 400
+    assert counts["figures"] >= 2 and counts["visible_figures"] == counts["figures"]

@@ -72,6 +72,11 @@ def test_results_csv_has_the_documented_columns(tmp_path, reference):
     assert {r["controller"] for r in rows} == {"pid", "smc", "ndo-smc"}
     html = (out / "index.html").read_text()
     assert "Fault-tolerance envelope" in html and "<svg" in html
+    assert "Distribution (ECDF)" in html and "Clopper-Pearson" in html
+    for name in ("results.csv", "results.sqlite", "summary.json"):
+        assert f'href="{name}"' in html and (out / name).is_file()
+    assert " from -" not in html and "no failure from" not in html
+    assert "pid: " in html and ("no run fails" in html or "some run fails" in html)
 
 
 def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path):
@@ -258,6 +263,21 @@ def test_summary_statistics_against_numpy_and_scipy(tmp_path):
         lo, hi = stats.t.interval(0.95, len(seeds) - 1, loc=np.mean(per_seed),
                                   scale=stats.sem(per_seed))
         assert doc["rmse_mean_ci95"] == pytest.approx([lo, hi], rel=1e-9)
+        # Clopper-Pearson from the beta quantiles (closed form at 0 and n failures)
+        k, n = int(failed.sum()), len(failed)
+        low = 0.0 if k == 0 else stats.beta.ppf(0.025, k, n - k + 1)
+        high = 1.0 if k == n else stats.beta.ppf(0.975, k + 1, n - k)
+        assert doc["failure_rate_ci95"] == pytest.approx([low, high], rel=1e-9, abs=1e-12)
+
+
+def test_failure_interval_of_none_and_all_failed_is_not_a_point():
+    """0 of 60 and 60 of 60 failed: the exact interval is [0, 1 - 0.025^(1/60)] and
+    [0.025^(1/60), 1], not "0 to 0" and "1 to 1"."""
+    from ftcanalysis.batch.summary import _binomial_ci
+
+    edge = 0.025 ** (1 / 60)
+    assert _binomial_ci(0, 60) == pytest.approx([0.0, 1 - edge], rel=1e-9)
+    assert _binomial_ci(60, 60) == pytest.approx([edge, 1.0], rel=1e-9)
 
 
 @pytest.mark.parametrize("axes", [

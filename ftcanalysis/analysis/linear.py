@@ -355,6 +355,13 @@ def _rho_min_with_bias(ch, name, scenario, rho_min):
     return hi
 
 
+def _observer_text(gains, sign):
+    """``Dhat / D`` as text with the signs written as signs, e.g. ``20 / (s² + 20 s + 20)``."""
+    k = gains.R * gains.a1 * gains.w1
+    c = -sign_coefficient(sign) * gains.R * gains.a2 * gains.w2
+    return f"{k:g} / (s² {'−' if c < 0 else '+'} {abs(c):g} s + {k:g})"
+
+
 def _frequencies(scenario, channels):
     return sorted({float(d.omega) for d in scenario.disturbances
                    if d.channel in channels and d.kind in ("sine", "cosine") and d.omega > 0})
@@ -457,9 +464,7 @@ def linear_analysis(scenario, controllers=None):
         obs_doc[loop_name] = {
             "poles": [[float(p.real), float(p.imag)] for p in poles],
             "stable": bool(stable),
-            "transfer_function": f"{gains.R * gains.a1 * gains.w1:g} / (s^2 + "
-                                 f"{-sign_coefficient(obs.sign) * gains.R * gains.a2 * gains.w2:g}"
-                                 f" s + {gains.R * gains.a1 * gains.w1:g})",
+            "transfer_function": _observer_text(gains, obs.sign),
             "bandwidth_rad_s": float(_ct().bandwidth(G)) if stable else None,
             "residual_at": {f"{w:g}": float(np.abs(1 - G(1j * w)))
                             for w in _frequencies(scenario, chans)},
