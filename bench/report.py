@@ -7,6 +7,7 @@ Usage: ``python bench/report.py [--out DIR]``
 """
 
 import argparse
+import os
 import tempfile
 import time
 
@@ -29,10 +30,15 @@ def main():
     t = written["timings"]
     print(f"default report ({len(scenarios)} scenarios x 3 controllers), caches off")
     print(f"{'stage':<12} {'wall[s]':>8}  {'share':>6}")
-    for stage in ("symbolic", "linear", "simulation", "plotting", "rendering"):
+    for stage in ("symbolic", "linear", "simulation", "plotting", "rendering", "writing data"):
         print(f"{stage:<12} {t[stage]:>8.2f}  {t[stage] / total:>6.1%}")
     print(f"{'total':<12} {total:>8.2f}")
-    print(f"page: {written['index']}")
+    drawing = t["plotting"] + t["rendering"]
+    numerics = t["simulation"] + t["symbolic"] + t["linear"]
+    print(f"plotting + rendering {drawing:.2f} s, simulation + analysis {numerics:.2f} s "
+          f"(ratio {drawing / numerics:.2f})")
+    size = os.path.getsize(written["index"])
+    print(f"page: {written['index']} ({size / 1e6:.2f} MB)")
 
 
 if __name__ == "__main__":
