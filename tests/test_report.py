@@ -205,6 +205,8 @@ def test_user_scenario_report_has_no_repeated_placeholders(tmp_path):
     assert "Not measured in this study" not in html
     assert html.count("Not measured here") == 1
     assert html.count("Left out") == 1
+    assert html.count("Not tested, because") == 1
+    assert "no scenario of this report tests it" not in html
 
 
 def test_metrics_json_agrees_with_compare(default_report):

@@ -186,8 +186,20 @@ def _polynomial(c1, c0):
     return f"λ² {term(c1, ' λ')} {term(c0, '')}"
 
 
+#: Plain-text names of the same symbols (``expression`` of a condition, ``ftc check``).
+_TEXT_SYMBOLS = (("supDtilde", "sup|D̃|"), ("Dtilde", "D̃"), ("Dhat", "D̂"), ("Vdot", "V̇"),
+                 ("treach", "T_reach"), ("fderived - fpaper", "derived - paper"))
+
+
+def _text(expr):
+    text = str(expr)
+    for name, shown in _TEXT_SYMBOLS:
+        text = text.replace(name, shown)
+    return text
+
+
 def _cond(cid, holds, expr, detail, values=None):
-    return {"id": cid, "holds": bool(holds), "expression": str(expr), "latex": _tex(expr),
+    return {"id": cid, "holds": bool(holds), "expression": _text(expr), "latex": _tex(expr),
             "mathml": _mathml(expr), "detail": detail, "values": values or {}}
 
 
@@ -320,7 +332,7 @@ def _identities():
         ("observer characteristic polynomial", sp.Eq(L["poly"], 0)),
         ("least time to reach D (a₁ = a₂)", sp.Eq(sp.Symbol("T_D"), reach_time_expr()["T"])),
     )
-    return [{"name": name, "expression": str(e), "latex": _tex(e), "mathml": _mathml(e)}
+    return [{"name": name, "expression": _text(e), "latex": _tex(e), "mathml": _mathml(e)}
             for name, e in items]
 
 
