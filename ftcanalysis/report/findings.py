@@ -15,7 +15,8 @@ import numpy as np
 
 from . import paper
 
-__all__ = ["CLAIMS", "claims", "rank_runs", "anchor", "position_rmse", "attitude_rmse", "VERDICTS",
+__all__ = ["CLAIMS", "claims", "rank_runs", "ranked_runs", "ranking_window", "anchor",
+           "position_rmse", "attitude_rmse", "VERDICTS",
            "OBSERVER_TOLERANCE", "COMPARABLE_FACTOR", "PAPER_AGREEMENT_FACTOR"]
 
 VERDICTS = ("holds", "partly", "refuted", "not tested")
@@ -30,7 +31,7 @@ _POS, _ATT, _INPUTS = ("x", "y", "z"), ("roll", "pitch", "yaw"), ("u1", "u2", "u
 _CHANNELS = _POS + _ATT
 
 
-def _window(run):
+def ranking_window(run):
     """The metrics window runs are ranked by: after the transient, else the whole run."""
     late = run["metrics"]["after_transient"]
     return late if late["rmse"]["x"] is not None else run["metrics"]
@@ -38,13 +39,13 @@ def _window(run):
 
 def position_rmse(run, window=None):
     """3-D position RMSE (m) of a run's ``window`` (default: the ranking window)."""
-    r = (window or _window(run))["rmse"]
+    r = (window or ranking_window(run))["rmse"]
     return math.sqrt(sum(r[c] ** 2 for c in _POS))
 
 
 def attitude_rmse(run, window=None):
     """Root of the summed squared roll, pitch and yaw RMSE (rad)."""
-    r = (window or _window(run))["rmse"]
+    r = (window or ranking_window(run))["rmse"]
     return math.sqrt(sum(r[c] ** 2 for c in _ATT))
 
 
@@ -53,6 +54,12 @@ def rank_runs(runs):
     ok = sorted((r for r in runs if r["status"] == "ok"), key=position_rmse)
     ranks = {r["controller"]: k + 1 for k, r in enumerate(ok)}
     return {r["controller"]: ranks.get(r["controller"]) for r in runs}
+
+
+def ranked_runs(runs):
+    """``runs`` (JSON documents of one scenario) each with its ``rank`` added."""
+    ranks = rank_runs(runs)
+    return [{**r, "rank": ranks[r["controller"]]} for r in runs]
 
 
 def _diverged(run):

@@ -59,18 +59,17 @@ def summary_rows(study):
     """
     rows = []
     for i, s in enumerate(study.scenarios):
-        runs = study.runs(i)
-        ranks = findings.rank_runs(runs)
+        runs = findings.ranked_runs(study.runs(i))
         ok = [r for r in runs if r["status"] == "ok"]
         best = min((findings.position_rmse(r) for r in ok), default=None)
         for r in runs:
             row = {"scenario": s.name, "controller": r["controller"], "status": r["status"],
-                   "t_end": r["t_end"], "rank": ranks[r["controller"]], "rmse_3d_after": None,
+                   "t_end": r["t_end"], "rank": r["rank"], "rmse_3d_after": None,
                    "rmse_3d": None, "after": None, "note": ""}
             if r["status"] != "ok":
                 row["note"] = f"diverged ({r['status']}) at {r['t_end']:.3f} s: not ranked"
             else:
-                window = findings._window(r)
+                window = findings.ranking_window(r)
                 row["rmse_3d_after"] = findings.position_rmse(r)
                 row["rmse_3d"] = findings.position_rmse(r, r["metrics"])
                 row["after"] = window["rmse"]
@@ -91,11 +90,9 @@ def metrics_document(study, claims=None):
     doc = {"toolkit": {"name": "ftcanalysis", "version": __version__}, "claims": claims,
            "scenarios": []}
     for i, s in enumerate(study.scenarios):
-        runs = study.runs(i)
-        ranks = findings.rank_runs(runs)
         doc["scenarios"].append({
             "scenario": s.name,
-            "runs": [{**r, "rank": ranks[r["controller"]]} for r in runs],
+            "runs": findings.ranked_runs(study.runs(i)),
             "conditions_failed": [c["id"] for c in study.checks[i]["conditions"]
                                   if not c["holds"]],
             "linear": {"loops": study.linear[i]["loops"],
@@ -363,10 +360,7 @@ def render_report(study, out_dir, progress=None):
     sections = []
     for i, s in enumerate(study.scenarios):
         figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]
-        runs = study.runs(i)
-        ranks = findings.rank_runs(runs)
-        sections.append({"scenario": s, "runs": [{**r, "rank": ranks[r["controller"]]}
-                                                 for r in runs],
+        sections.append({"scenario": s, "runs": findings.ranked_runs(study.runs(i)),
                          "figures": figures, "anchor": findings.anchor(s.name),
                          "toml": files["scenarios"][i], "trace_period": _period(study, i),
                          "traces": list(zip(study.results[i].controllers, files["traces"][i]))})
