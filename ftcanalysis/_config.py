@@ -228,9 +228,19 @@ def parse_key(text):
 
 def _walk(data, tokens, create):
     node = data
-    for tok, following in zip(tokens[:-1], tokens[1:]):
-        # a missing table may be created; a missing array may not
-        node = _step(node, tok, create and not isinstance(following, int))
+    created = None          # the first table this walk creates, and the keys beside it
+    try:
+        for tok, following in zip(tokens[:-1], tokens[1:]):
+            # a missing table may be created; a missing array may not
+            if created is None and isinstance(node, dict) and tok not in node:
+                created = (tok, list(node))
+            node = _step(node, tok, create and not isinstance(following, int))
+    except KeyError:
+        if created is None:
+            raise
+        # the path went on inside a table that did not exist: the typo is that table's name
+        name, beside = created
+        raise KeyError(f"unknown key {_printable_key(name)}" + _suggest(name, beside)) from None
     return node
 
 

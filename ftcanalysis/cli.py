@@ -71,18 +71,22 @@ def _parser():
                    help="write into --out even if it holds files other than a previous report")
     p.add_argument("--controllers", default=None,
                    help="comma-separated controller names (default: every registered one)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     _add_plugin(p)
 
     p = sub.add_parser("sweep", help="batch comparison over a fault grid or Monte-Carlo seeds")
-    p.add_argument("file", metavar="FILE.toml", help="sweep file")
+    p.add_argument("file", metavar="FILE.toml|NAME",
+                   help="sweep file, or the name of a shipped sweep (ftc sweeps lists them)")
     p.add_argument("--out", metavar="DIR", help="output folder (default reports/sweeps/NAME)")
     p.add_argument("--executor", choices=("local", "process", "dask"), default="process",
                    help="local: this process, one core; process (default): one worker per "
                         "core; dask: a distributed cluster")
     p.add_argument("--scheduler", metavar="ADDR", help="dask scheduler address (tcp://host:8786)")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: cores)")
-    p.add_argument("--chunk-size", type=int, default=64, metavar="N",
-                   help="runs per simulator call (default 64)")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help="runs per simulator call (default: at least 4 chunks per worker, at "
+                        "most 64 runs)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--resume", action="store_true", help="finish the sweep already in DIR")
     p.add_argument("--force", action="store_true", help="delete the results in DIR and start again")
     p.add_argument("--format", choices=("table", "csv", "json"), default="table",
@@ -131,6 +135,11 @@ def _parser():
     p.add_argument("--show", metavar="S",
                    help="print a scenario (built-in name or file) fully resolved, as TOML")
     _add_plugin(p)
+
+    p = sub.add_parser("sweeps", help="list the sweeps shipped with the package")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON list of {name, description, path}")
+    p.add_argument("--show", metavar="NAME", help="print a shipped sweep file")
 
     p = sub.add_parser("keys", help="every scenario key with its type, unit, default and range")
     p.add_argument("prefix", nargs="?", default="",
@@ -260,6 +269,27 @@ def _cmd_scenarios(args):
         width = max(map(len, BUILTINS))
         for name, (description, _) in BUILTINS.items():
             print(f"{name.ljust(width)}  {description}")
+    return 0
+
+
+def _cmd_sweeps(args):
+    from ._config import ConfigError
+    from .batch.spec import load_sweep, resolve_sweep, shipped_sweeps
+
+    if args.show:
+        if args.show not in shipped_sweeps():
+            resolve_sweep(args.show)      # the error with the closest name
+            raise ConfigError([f"sweeps: {line_safe(args.show)}: not a shipped sweep"])
+        print(shipped_sweeps()[args.show].read_text(encoding="utf-8"), end="")
+        return 0
+    rows = [{"name": name, "description": load_sweep(path).description, "path": str(path)}
+            for name, path in shipped_sweeps().items()]
+    if args.json:
+        print(dumps(rows), end="")
+        return 0
+    width = max((len(r["name"]) for r in rows), default=0)
+    for r in rows:
+        print(f"{r['name'].ljust(width)}  {r['description']}")
     return 0
 
 
@@ -444,7 +474,8 @@ def _cmd_report(args):
     check_out_dir(out, REPORT_FILES, args.force)
 
     def say(message):
-        print(f"ftc report: {message}", file=sys.stderr, flush=True)
+        if not args.quiet:
+            print(f"ftc report: {message}", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
     study = run_study(scenarios, progress=say, controllers=controllers)
@@ -491,7 +522,7 @@ def _cmd_sweep(args):
     try:
         outcome = run_sweep(spec, out, executor=args.executor, workers=args.workers,
                             scheduler=args.scheduler, resume=args.resume, force=args.force,
-                            chunk_size=args.chunk_size)
+                            chunk_size=args.chunk_size, progress=not args.quiet)
     except StoreError as exc:
         raise ConfigError([str(exc)]) from None
     except OSError as exc:
@@ -529,6 +560,7 @@ def _cmd_sweep(args):
 
 _COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate,
              "compare": _cmd_compare, "check": _cmd_check, "linear": _cmd_linear,
+             "sweeps": _cmd_sweeps,
              "scenarios": _cmd_scenarios, "controllers": _cmd_controllers, "keys": _cmd_keys}
 
 

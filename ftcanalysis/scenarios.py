@@ -213,9 +213,8 @@ def _scenario_dict(name_or_path, seen=()):
     data = _read_toml(path)
     source = str(path)
     base_name = data.pop("base", "paper-nominal")
+    data.setdefault("name", path.stem)      # a file without a name is named after itself
     problems = [f"{source}: {k}: {m}" for k, m in check(Scenario, data)]
-    if "name" not in data:
-        problems.append(f"{source}: name: missing required key")
     if not isinstance(base_name, str):
         problems.append(f"{source}: base: must be a string (got {format_value(base_name)})")
     if problems:

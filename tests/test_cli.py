@@ -97,12 +97,12 @@ BAD_FILES = {
                "faults.bias: must have 4 elements (got 2)"),
     "choice": ('name = "bad"\n[trajectory]\nkind = "helx"\n', "did you mean 'helix'?"),
     "nan": ('name = "bad"\ndt = nan\n', "dt: must be a finite number"),
-    "noname": ('duration = 5.0\n', "name: missing required key"),
     "disturbance": ('name = "bad"\n[[disturbances]]\nchannel = "w"\nkind = "sine"\n',
                     "disturbances[0].channel: must be one of"),
     "dt": ('name = "bad"\nduration = 1.0\ndt = 0.5\n', "dt: must be at most duration / 10"),
     "syntax": ('name = "bad\n', "not valid TOML"),
     "base": ('name = "bad"\nbase = "paper-flt"\n', "base:"),
+    "bad name": ('name = 3\n', "name: must be"),
 }
 
 
@@ -207,3 +207,32 @@ def test_keys_lists_every_key_and_each_one_is_settable(capsys):
     out = capsys.readouterr().out
     assert "controllers.pid.attitude.i_limit" in out and "controllers.smc" not in out
     assert main(["keys", "nonsense"]) == 2
+
+
+def test_scenario_file_without_a_name_is_named_after_the_file(tmp_path, capsys):
+    path = tmp_path / "my-hover.toml"
+    path.write_text('duration = 1.0\n[trajectory]\nkind = "hover"\n')
+    assert main(["compare", "--scenario", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["scenario"] == "my-hover"
+
+
+@pytest.mark.parametrize("key,closest", [("fault.rho[1]=0.5", "faults"),
+                                         ("fault.onset=1.0", "faults"),
+                                         ("vehcle.mass=1.0", "vehicle")])
+def test_a_mistyped_table_is_named_with_the_closest_one(capsys, key, closest):
+    code = main(["simulate", "--scenario", "paper-nominal", "--controller", "pid",
+                 "--set", key])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert f"did you mean '{closest}'?" in err[0] and key.split(".")[0] in err[0]
+
+
+def test_shipped_sweeps_are_listed_and_run_by_name(tmp_path, capsys):
+    assert main(["sweeps", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["name"] for r in rows} >= {"roll-effectiveness", "bias-grid", "monte-carlo"}
+    assert main(["sweeps", "--show", "monte-carlo"]) == 0
+    assert 'name = "monte-carlo"' in capsys.readouterr().out
+    assert main(["sweep", "roll-effectivenes", "--out", str(tmp_path / "x")]) == 2
+    assert "did you mean 'roll-effectiveness'?" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

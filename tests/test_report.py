@@ -273,7 +273,9 @@ def test_wheel_ships_the_templates_and_reports_from_any_folder(tmp_path):
                         "-w", str(dist), str(ROOT)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-2000:]
     wheel = next(dist.glob("*.whl"))
-    assert "ftcanalysis/templates/report.html.j2" in zipfile.ZipFile(wheel).namelist()
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "ftcanalysis/templates/report.html.j2" in names
+    assert "ftcanalysis/sweeps/roll-effectiveness.toml" in names
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--target",
                     str(target), str(wheel)], check=True, capture_output=True)

@@ -182,7 +182,7 @@ BAD = {
                            "b.toml: controllers[1]: unknown controller 'lqr'"),
     "bad base": ('name = "b"\nbase = "paper-faul"\n', "b.toml: base: 'paper-faul' is not"),
     "bad set": ('name = "b"\n[set]\ndt = -1.0\n', "b.toml: set.dt: must be > 0"),
-    "no name": ('seeds = 2\n', "b.toml: name: missing required key"),
+    "not a slug": ('name = "../up"\n', "b.toml: name: must be a plain name"),
     "bad seeds": ('name = "b"\nseeds = 0\n', "b.toml: seeds: must be >= 1"),
     "syntax": ('name = "b\n', "b.toml: not valid TOML"),
 }
@@ -307,3 +307,37 @@ def test_sweep_names_are_never_paths(name, tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert "name: must be a plain name" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["n.toml"]
+
+
+def test_progress_lines_when_stderr_is_not_a_terminal_and_quiet(tmp_path):
+    """Piped stderr gets plain progress lines (runs done, rate, time left) and a last line at
+    100 %; -q gives none. The default chunk size makes at least 4 chunks per worker."""
+    from ftcanalysis.batch.run import default_chunk
+
+    assert default_chunk(180, 2) == 23 and default_chunk(10_000, 2) == 64
+    assert default_chunk(3, 2) == 1
+    path = write(tmp_path, SMALL.format(duration=1.0, n=3))
+    runs = []
+    for quiet in (False, True):
+        out = tmp_path / f"out-{quiet}"
+        p = subprocess.run([sys.executable, str(ROOT / "cli.py"), "sweep", str(path),
+                            "--executor", "local", "--out", str(out)] + (["-q"] if quiet else []),
+                           capture_output=True, text=True, cwd=ROOT)
+        assert p.returncode == 0, p.stderr
+        runs.append([line for line in p.stderr.splitlines() if line.startswith("ftc sweep: ")])
+    assert runs[0] and "runs (100 %)" in runs[0][-1] and runs[1] == []
+
+
+def test_process_executor_from_a_script_without_a_main_guard(tmp_path):
+    """Spawned workers import the script: without the guard the error says so, instead of
+    blaming lost workers."""
+    script = tmp_path / "noguard.py"
+    sweep = str(write(tmp_path, SMALL.format(duration=1.0, n=2)))
+    script.write_text("from ftcanalysis import load_sweep, run_sweep\n"
+                      f"spec = load_sweep({sweep!r})\n"
+                      "run_sweep(spec, 'out', 'process', workers=2, html=False, progress=False)\n")
+    p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=600)
+    assert p.returncode == 1
+    assert "if __name__ == \"__main__\":" in p.stderr.strip().splitlines()[-1]
+    assert "lost its worker" not in p.stderr

@@ -102,13 +102,62 @@ def _chunks(spec, todo, size):
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
-def _progress(total):
+class _LineProgress:
+    """Progress as plain lines on stderr (when it is not a terminal): runs done, rate and time
+    left, at most one line per ``every`` seconds and a last one at the end."""
+
+    def __init__(self, total, every=2.0, stream=None):
+        self.total, self.done, self.every = total, 0, every
+        self.stream = stream or sys.stderr
+        self.t0 = self.last = time.perf_counter()
+
+    def update(self, n):
+        self.done += n
+        now = time.perf_counter()
+        if now - self.last >= self.every or self.done >= self.total:
+            self.last = now
+            rate = self.done / max(now - self.t0, 1e-9)
+            left = (self.total - self.done) / rate if rate > 0 else float("inf")
+            print(f"ftc sweep: {self.done}/{self.total} runs ({100 * self.done / self.total:.0f} "
+                  f"%), {rate:.1f} runs/s, about {left:.0f} s left", file=self.stream,
+                  flush=True)
+
+    def close(self):
+        pass
+
+
+def _progress(total, show=True):
+    """A progress display of ``total`` runs: a bar on a terminal, lines otherwise, or None."""
+    if not show or total == 0:
+        return None
+    if not sys.stderr.isatty():
+        return _LineProgress(total)
     try:
         from tqdm import tqdm
-    except ImportError:                   # progress is optional
-        return None
-    return tqdm(total=total, unit="run", file=sys.stderr, disable=not sys.stderr.isatty(),
-                dynamic_ncols=True, desc="ftc sweep")
+    except ImportError:                   # the bar is optional
+        return _LineProgress(total)
+    return tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True, desc="ftc sweep")
+
+
+def default_chunk(runs, workers):
+    """Runs per chunk: at least 4 chunks per worker when there are enough runs (finer
+    progress, and a lost worker costs little), at most :data:`DEFAULT_CHUNK`."""
+    return max(1, min(DEFAULT_CHUNK, -(-runs // (4 * max(1, workers)))))
+
+
+def _unguarded_main():
+    """Whether the program is a script without an ``if __name__ == "__main__":`` guard (spawned
+    workers import it, and would run the sweep again instead of their chunk)."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if not path or not os.path.isfile(path):
+        return False
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            text = fh.read()
+    except OSError:
+        return False
+    return "__name__" not in text
 
 
 def _run_local(spec, chunks, write, bar, plugins):
@@ -147,6 +196,11 @@ def _run_process(spec, chunks, write, bar, workers, plugins):
                         continue
                     write(rows, bar)
                     pending.remove(k)
+            if broken and len(pending) == len(chunks) and _unguarded_main():
+                raise StoreError(
+                    "the process executor's workers could not start: a script that calls "
+                    "run_sweep(..., 'process') must call it under "
+                    "'if __name__ == \"__main__\":' (each worker imports the script)")
             for k in broken:
                 if attempts[k] >= _MAX_ATTEMPTS:
                     raise StoreError(f"chunk {k} lost its worker {attempts[k]} times; the "
@@ -193,7 +247,7 @@ def _clear(out_dir):
 
 
 def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, resume=False,
-              force=False, chunk_size=DEFAULT_CHUNK, html=True):
+              force=False, chunk_size=None, html=True, progress=True):
     """Run the sweep's missing runs and write the store, the CSV, the summary and the page.
 
     Parameters
@@ -209,10 +263,12 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         Finish the sweep already in ``out_dir`` (the same sweep file).
     force : bool
         Start again, deleting the results in ``out_dir``.
-    chunk_size : int
-        Runs per simulator call.
+    chunk_size : int, optional
+        Runs per simulator call (default: :func:`default_chunk` of the runs and workers).
     html : bool
         Write ``index.html``.
+    progress : bool
+        Show progress on stderr (a bar on a terminal, a line every 2 s otherwise).
 
     Returns
     -------
@@ -220,6 +276,12 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {EXECUTORS}")
+    import multiprocessing
+
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        # a spawned worker importing a script that has no __main__ guard: touch nothing
+        raise StoreError("run_sweep called while a worker process starts (the script needs "
+                         "'if __name__ == \"__main__\":')")
     workers = workers or os.cpu_count() or 1
     os.makedirs(out_dir, exist_ok=True)
     store_path = os.path.join(out_dir, "results.sqlite")
@@ -231,7 +293,7 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
     try:
         done = store.done()
         todo = [r for r in spec.runs() if r not in done]
-        bar = _progress(len(todo))
+        bar = _progress(len(todo), progress)
 
         def write(rows, bar):
             t = time.perf_counter()
@@ -240,6 +302,8 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
             if bar is not None:
                 bar.update(len(rows))
 
+        if chunk_size is None:
+            chunk_size = default_chunk(len(todo), 1 if executor == "local" else workers)
         chunks = _chunks(spec, todo, max(1, int(chunk_size)))
         plugins = plugin_paths(spec.controllers)
         try:

@@ -204,8 +204,32 @@ def _check_top(source, data):
     return problems
 
 
+def shipped_sweeps():
+    """``{name: path}`` of the sweep files shipped with the package (``ftc sweeps``)."""
+    here = Path(__file__).resolve().parent.parent
+    for folder in (here / "sweeps", here.parent / "sweeps"):     # installed, or source tree
+        files = sorted(folder.glob("*.toml")) if folder.is_dir() else []
+        if files:
+            return {f.stem: f for f in files}
+    return {}
+
+
+def resolve_sweep(path_or_name):
+    """The file of a sweep given as a path, or as the name of a shipped sweep."""
+    text = str(path_or_name)
+    shipped = shipped_sweeps()
+    if not Path(text).exists() and not text.endswith(".toml") and text in shipped:
+        return shipped[text]
+    if not Path(text).exists() and not text.endswith(".toml"):
+        close = difflib.get_close_matches(text, list(shipped), n=1, cutoff=0.5)
+        hint = (f"; did you mean '{close[0]}'?" if close else
+                f" (shipped: {', '.join(shipped)})" if shipped else "")
+        raise ConfigError([f"{text}: no such sweep file or shipped sweep{hint}"])
+    return Path(text)
+
+
 def load_sweep(path):
-    """Read and validate a sweep file.
+    """Read and validate a sweep file, or a shipped sweep by name (see :func:`shipped_sweeps`).
 
     Returns
     -------
@@ -216,12 +240,12 @@ def load_sweep(path):
     ConfigError
         One line per problem, naming the file and the key.
     """
+    path = resolve_sweep(path)
     source = str(path)
     data, text = _read(path)
     problems = _check_top(source, data)
-    if "name" not in data:
-        problems.append(_problem(source, "name", "missing required key"))
-    elif isinstance(data["name"], str) and (not _SLUG.match(data["name"])
+    data.setdefault("name", Path(path).stem)    # a file without a name is named after itself
+    if isinstance(data["name"], str) and (not _SLUG.match(data["name"])
                                             or data["name"] in (".", "..")):
         # the name is the default output folder (reports/sweeps/NAME): never a path
         problems.append(_problem(source, "name", "must be a plain name of letters, digits, "
