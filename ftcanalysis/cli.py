@@ -340,7 +340,9 @@ def _cmd_simulate(args):
         check_out_dir(args.out, SIMULATE_FILES, args.force)
     result = simulate(scenario, args.controller, traces=bool(args.out),
                       trace_every=args.trace_every)
-    doc = result.run_json(0)
+    from .columns import nested_units
+
+    doc = {**result.run_json(0), "units": nested_units()}
     if args.out:
         import os
 
@@ -367,7 +369,9 @@ def _cmd_compare(args):
     result = compare(scenario, controllers, traces=False)
     runs = [result.run_json(i) for i in range(len(result))]
     if args.json:
-        print(dumps({"scenario": scenario.name, "runs": runs}), end="")
+        from .columns import nested_units
+
+        print(dumps({"scenario": scenario.name, "runs": runs, "units": nested_units()}), end="")
     else:
         _print_runs(runs, f"scenario {scenario.name}: {scenario.description}")
     return 1 if args.strict and any(r["status"] != "ok" for r in runs) else 0

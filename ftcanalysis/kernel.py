@@ -54,8 +54,8 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
                                       "yaw_cmd")
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
-              + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "2"
+              + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
+_TEMPLATE_VERSION = "3"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R = STATE.at, REFERENCE.at
@@ -233,7 +233,7 @@ def _source(comp):
                        else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,
         c_t=col["t"], c_state=col[STATE_NAMES[0]], c_ref=col["x_ref"], c_u=col["u1"],
-        c_dext=col["d_x"], r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],
+        c_dext=col["d_ext_x"], r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],
         l_bound=LIMITS["position_error"])
 
 

@@ -1,10 +1,12 @@
 """Tracking and control metrics, streamed during a run or computed from traces (layer L5).
 
 Samples are the control instants ``t_k = k dt`` before divergence. Each metric is given over the
-whole run and over its steady part (``t >= transient``, 10 s by default):
+whole run and after the transient (``t >= transient``, 10 s by default; JSON ``after_transient``,
+flat names prefixed ``after_transient_``):
 
 * ``rmse`` of x, y, z (against the reference) and roll, pitch, yaw (against the commanded,
-  filtered attitude references), m and rad;
+  filtered attitude references), m and rad; ``rmse_3d``, the root of the summed squared x, y, z
+  RMSE (m);
 * ``max_error`` of x, y, z (m);
 * ``control_effort``: ``sum_k U_i(t_k)^2 dt`` of the commanded inputs (N^2 s, N^2 m^2 s);
 * ``chattering``: total variation of each commanded input per second, ``sum |dU_i| / T``;
@@ -12,8 +14,8 @@ whole run and over its steady part (``t >= transient``, 10 s by default):
   ``settling_time`` (s, last exit from the 2 % band) and ``rise_time`` (s, from 10 % to 90 % of
   the step); ``None`` where there is no step or the run never settles or never rises.
 
-The steady part starts at the scenario's ``transient``, or at the fault onset when there is a
-fault and it starts later (:attr:`Scenario.steady_from`).
+The after-transient window starts at the scenario's ``transient``, or at the fault onset when
+there is a fault and it starts later (:attr:`Scenario.steady_from`).
 
 The streaming accumulators are compiled (:func:`accumulate`), so memory does not grow with the
 duration; :func:`from_traces` computes the same numbers with NumPy from recorded traces and is the
@@ -26,7 +28,7 @@ from ._jit import njit
 from .layout import Layout
 from .model.state import CHANNELS, INPUT_NAMES
 
-__all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "N_ACC",
+__all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "N_ACC", "AFTER",
            "ACCUMULATORS", "SETTLING_BAND", "RISE_FRACTION"]
 
 SETTLING_BAND = 0.02
@@ -61,15 +63,19 @@ RISE_FRACTION = 0.1
 
 
 def _window_names(prefix):
-    return ([f"{prefix}rmse_{c}" for c in CHANNELS] + [f"{prefix}max_error_{c}" for c in _POS]
+    return ([f"{prefix}rmse_{c}" for c in CHANNELS] + [f"{prefix}rmse_3d"]
+            + [f"{prefix}max_error_{c}" for c in _POS]
             + [f"{prefix}control_effort_{u}" for u in INPUT_NAMES]
             + [f"{prefix}chattering_{u}" for u in INPUT_NAMES])
 
 
-#: Flat metric names (the columns of sweep tables); ``steady_`` is the part after the transient.
+#: Prefix of the flat names of the after-transient window (``after_transient`` in JSON).
+AFTER = "after_transient_"
+#: Flat metric names (the columns of sweep tables); ``rmse_3d`` is the root of the summed squared
+#: x, y, z RMSE (the failure criterion of sweeps and what the report ranks by).
 METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
                      + [f"settling_time_{c}" for c in _POS] + [f"rise_time_{c}" for c in _POS]
-                     + _window_names("steady_"))
+                     + _window_names(AFTER))
 
 
 @njit(internal=True)
@@ -144,13 +150,14 @@ def finalize(acc, dt, step_like):
     acc = np.asarray(acc, dtype=np.float64)
     out = {}
     with np.errstate(invalid="ignore", divide="ignore"):
-        for w, prefix in ((0, ""), (1, "steady_")):
+        for w, prefix in ((0, ""), (1, AFTER)):
             o = w * _WINDOW
             count = acc[:, o + _COUNT]
             valid = count > 0
             for i, c in enumerate(CHANNELS):
                 out[f"{prefix}rmse_{c}"] = np.where(valid, np.sqrt(acc[:, o + _SQ + i] / count),
                                                     np.nan)
+            out[f"{prefix}rmse_3d"] = np.sqrt(sum(out[f"{prefix}rmse_{c}"] ** 2 for c in _POS))
             for i, c in enumerate(_POS):
                 out[f"{prefix}max_error_{c}"] = np.where(valid, acc[:, o + _MAX + i], np.nan)
             span = (count - 1) * dt
@@ -196,11 +203,13 @@ def from_traces(t, err, U, dt, transient, step_like=False):
     dict of str to float
     """
     out = {}
-    for prefix, mask in (("", np.ones_like(t, dtype=bool)), ("steady_", t >= transient)):
+    for prefix, mask in (("", np.ones_like(t, dtype=bool)), (AFTER, t >= transient)):
         e, u = err[mask], U[mask]
         ok = len(e) > 0
         for i, c in enumerate(CHANNELS):
             out[f"{prefix}rmse_{c}"] = float(np.sqrt(np.mean(e[:, i] ** 2))) if ok else np.nan
+        out[f"{prefix}rmse_3d"] = float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))) \
+            if ok else np.nan
         for i, c in enumerate(_POS):
             out[f"{prefix}max_error_{c}"] = float(np.max(np.abs(e[:, i]))) if ok else np.nan
         for i, name in enumerate(INPUT_NAMES):
@@ -245,6 +254,7 @@ def nested(flat, i):
     def window(prefix):
         return {
             "rmse": {c: _value(flat[f"{prefix}rmse_{c}"][i]) for c in CHANNELS},
+            "rmse_3d": _value(flat[f"{prefix}rmse_3d"][i]),
             "max_error": {c: _value(flat[f"{prefix}max_error_{c}"][i]) for c in _POS},
             "control_effort": {u: _value(flat[f"{prefix}control_effort_{u}"][i])
                                for u in INPUT_NAMES},
@@ -255,5 +265,5 @@ def nested(flat, i):
     doc["overshoot_percent"] = {c: _value(flat[f"overshoot_{c}"][i]) for c in _POS}
     doc["settling_time"] = {c: _value(flat[f"settling_time_{c}"][i]) for c in _POS}
     doc["rise_time"] = {c: _value(flat[f"rise_time_{c}"][i]) for c in _POS}
-    doc["after_transient"] = window("steady_")
+    doc["after_transient"] = window(AFTER)
     return doc

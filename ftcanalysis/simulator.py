@@ -96,7 +96,10 @@ class SimResult:
         if self.traces is None:
             raise ValueError("this result has no traces: simulate with traces=True")
         data = self.traces[i, :self.trace_rows[i]]
-        return {name: data[:, j] for j, name in enumerate(self.trace_names)}
+        out = {name: data[:, j] for j, name in enumerate(self.trace_names)}
+        # k * dt in floating point (0.35000000000000003): the times as written, to 1e-12 s
+        out["t"] = np.round(out["t"], 12)
+        return out
 
     def run_json(self, i=0):
         """JSON-ready dict of run ``i``: scenario, controller, status, t_end, metrics."""

@@ -94,7 +94,8 @@ def test_sign_switching_chattering_scales_with_the_step():
     runs = [load_scenario("paper-nominal", [f"dt={dt}", "duration=15.0"])
             for dt in (0.001, 0.0005)]
     r = simulate(runs, "ndo-smc", traces=False)
-    ratio = r.metrics["steady_chattering_u1"][1] / r.metrics["steady_chattering_u1"][0]
+    chat = r.metrics["after_transient_chattering_u1"]
+    ratio = chat[1] / chat[0]
     assert ratio == pytest.approx(2.0, rel=0.1)
 
 
@@ -151,7 +152,7 @@ def test_trace_columns_and_nan_free_ok_runs():
     for name in r.trace_names:
         assert np.all(np.isfinite(tr[name])), name
     for name in METRIC_NAMES:
-        if not name.startswith(("overshoot", "settling", "rise", "steady")):
+        if not name.startswith(("overshoot", "settling", "rise", "after_transient")):
             assert np.isfinite(r.metrics[name][0]), name
 
 

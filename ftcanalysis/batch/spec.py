@@ -93,9 +93,12 @@ class SweepSpec:
 
     def digest(self):
         """Hash of everything that defines the runs' results (the store is keyed by it)."""
+        from ..metrics import METRIC_NAMES
+
         doc = {"base": self.base, "axes": self.axes, "controllers": self.controllers,
                "seeds": self.seeds, "seed": self.seed, "cases": self.cases,
-               "sources": [source_key(c) for c in self.controllers]}
+               "sources": [source_key(c) for c in self.controllers],
+               "metrics": METRIC_NAMES}       # a store of other columns cannot be resumed
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 

@@ -32,20 +32,20 @@ def _csv_safe(value):
 
 
 def store_columns(spec):
-    """The columns of a sweep's results, declared once, in row order.
+    """The columns of a sweep's results, declared once, in row order: the same names in
+    ``results.csv`` and in the store (quoted there: ``"case"``, ``"faults.rho[1]"``).
 
     Returns
     -------
-    list of (str, str, str)
-        ``(name, SQLite name, SQLite type)``: ``results.csv`` uses the names, the store the
-        SQLite names (``case`` is a keyword there, and axis keys are kept apart from the fixed
-        columns as ``axis:KEY``).
+    list of (str, str)
+        ``(name, SQLite type)``. Axis columns are named by their scenario key; no key can be
+        one of the fixed names (``seed`` is not an axis, the others are not scenario keys).
     """
-    return ([("case", "case_index", "INTEGER NOT NULL")]
-            + [(key, f"axis:{key}", "") for key in spec.axis_keys]
-            + [("controller", "controller", "TEXT NOT NULL"), ("seed", "seed", "INTEGER NOT NULL"),
-               ("status", "status", "TEXT NOT NULL"), ("t_end", "t_end", "REAL")]
-            + [(m, m, "REAL") for m in METRIC_NAMES])
+    return ([("case", "INTEGER NOT NULL")]
+            + [(key, "") for key in spec.axis_keys]
+            + [("controller", "TEXT NOT NULL"), ("seed", "INTEGER NOT NULL"),
+               ("status", "TEXT NOT NULL"), ("t_end", "REAL")]
+            + [(m, "REAL") for m in METRIC_NAMES])
 
 
 class ResultStore:
@@ -68,8 +68,8 @@ class ResultStore:
         if not create and not exists:
             raise StoreError(f"{path}: no results store to resume")
         self._declared = store_columns(spec)
-        #: SQLite names of the columns, in row order
-        self.columns = [sql for _, sql, _ in self._declared]
+        #: names of the columns, in row order
+        self.columns = [name for name, _ in self._declared]
         self.db = sqlite3.connect(path, isolation_level=None)
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=NORMAL")
@@ -79,8 +79,8 @@ class ResultStore:
             self._check_digest()
 
     def _create(self):
-        cols = ", ".join([f"{_column(sql)} {kind}".rstrip() for _, sql, kind in self._declared]
-                         + ["PRIMARY KEY (case_index, seed, controller)"])
+        cols = ", ".join([f"{_column(name)} {kind}".rstrip() for name, kind in self._declared]
+                         + ['PRIMARY KEY ("case", seed, controller)'])
         with self.db:
             self.db.execute("BEGIN")
             self.db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
@@ -100,7 +100,7 @@ class ResultStore:
 
     def done(self):
         """Set of ``(case, seed, controller)`` already stored."""
-        return set(self.db.execute("SELECT case_index, seed, controller FROM runs"))
+        return set(self.db.execute('SELECT "case", seed, controller FROM runs'))
 
     def add(self, rows):
         """Commit a chunk of rows (tuples in :attr:`columns` order) in one transaction."""
@@ -116,7 +116,7 @@ class ResultStore:
     def rows(self):
         """Every row, in (case, seed, controller order of the sweep) order, as tuples."""
         order = {c: i for i, c in enumerate(self.spec.controllers)}
-        case, seed, ctrl = (self.columns.index(c) for c in ("case_index", "seed", "controller"))
+        case, seed, ctrl = (self.columns.index(c) for c in ("case", "seed", "controller"))
         rows = list(self.db.execute("SELECT * FROM runs"))
         rows.sort(key=lambda r: (r[case], r[seed], order.get(r[ctrl], len(order))))
         return rows
@@ -126,7 +126,7 @@ class ResultStore:
         t_end, flat metrics (:func:`store_columns`; empty cells where a value is missing)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow([_csv_safe(name) for name, _, _ in self._declared])
+        w.writerow([_csv_safe(name) for name, _ in self._declared])
         for r in rows:
             w.writerow(["" if v is None else _csv_safe(v) for v in r])
         return buf.getvalue()

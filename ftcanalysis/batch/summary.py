@@ -18,13 +18,9 @@ __all__ = ["summarize", "position_rmse_column"]
 
 
 def position_rmse_column(rows, columns):
-    """3-D position RMSE of each row (NaN where missing)."""
-    ix = [columns.index(f"rmse_{c}") for c in "xyz"]
-    out = []
-    for r in rows:
-        vals = [r[i] for i in ix]
-        out.append(math.sqrt(sum(v * v for v in vals)) if None not in vals else math.nan)
-    return np.array(out, dtype=float)
+    """3-D position RMSE (``rmse_3d``, m) of each row (NaN where missing)."""
+    k = columns.index("rmse_3d")
+    return np.array([math.nan if r[k] is None else r[k] for r in rows], dtype=float)
 
 
 def _cvar(values, level=0.95):
@@ -87,7 +83,7 @@ def summarize(spec, rows, columns):
         per[c] = doc
     axes = []
     for key, values in spec.axes:
-        col = columns.index(f"axis:{key}")
+        col = columns.index(key)
         axis_vals = [r[col] for r in rows]
         entry = {"key": key, "values": [v if isinstance(v, (int, float, str)) else str(v)
                                         for v in values], "failure_fraction": {},
@@ -106,7 +102,7 @@ def summarize(spec, rows, columns):
     grid = None
     if len(spec.axes) >= 2:
         (k0, v0), (k1, v1) = spec.axes[0], spec.axes[1]
-        c0, c1 = columns.index(f"axis:{k0}"), columns.index(f"axis:{k1}")
+        c0, c1 = columns.index(k0), columns.index(k1)
         grid = {"keys": [k0, k1], "failure_fraction": {}}
         for c in spec.controllers:
             table = []
@@ -117,8 +113,12 @@ def summarize(spec, rows, columns):
                     row.append(float(failed[m].mean()) if m.any() else math.nan)
                 table.append(row)
             grid["failure_fraction"][c] = table
+    units = {"failure_threshold": "m", "controllers": {
+        "rmse_mean": "m", "rmse_median": "m", "rmse_cvar95": "m", "rmse_mean_ci95": "m",
+        "failure_rate": "fraction of runs", "failure_rate_ci95": "fraction of runs"},
+        "axes": {"median_rmse": "m", "failure_fraction": "fraction of runs"}}
     return {"name": spec.name, "failure_threshold": spec.failure_threshold,
-            "runs": len(rows), "controllers": per, "axes": axes, "grid": grid}
+            "runs": len(rows), "controllers": per, "axes": axes, "grid": grid, "units": units}
 
 
 def _envelope(values, fractions):

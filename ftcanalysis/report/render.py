@@ -87,8 +87,10 @@ def metrics_document(study, claims=None):
     diverged run), the failed symbolic conditions and the linear margins. No timings
     (reproducible)."""
     claims = findings.claims(study) if claims is None else claims
+    from ..columns import nested_units
+
     doc = {"toolkit": {"name": "ftcanalysis", "version": __version__}, "claims": claims,
-           "scenarios": []}
+           "units": {"runs": nested_units()}, "scenarios": []}
     for i, s in enumerate(study.scenarios):
         doc["scenarios"].append({
             "scenario": s.name,

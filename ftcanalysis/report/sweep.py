@@ -76,7 +76,7 @@ def _ecdf_figure(spec, rows, columns):
     rmse = position_rmse_column(rows, columns)
     ctrl = [r[columns.index("controller")] for r in rows]
     status = [r[columns.index("status")] for r in rows]
-    case = [r[columns.index("case_index")] for r in rows]
+    case = [r[columns.index("case")] for r in rows]
     cases = sorted(set(case))
     per_case = len(cases) <= 6
     fig, ax = _figure(1, 1, height=3.0)
