@@ -125,6 +125,73 @@ class SimResult:
         lines = [",".join(self.trace_names)] + [",".join(row) for row in zip(*columns)]
         write_atomic(path, "\n".join(lines) + "\n")
 
+    def subset(self, runs):
+        """The result of the runs ``runs`` (indices) only."""
+        runs = list(runs)
+        return SimResult(
+            scenarios=[self.scenarios[i] for i in runs],
+            controllers=[self.controllers[i] for i in runs], status=self.status[runs],
+            t_end=self.t_end[runs], metrics={k: v[runs] for k, v in self.metrics.items()},
+            traces=None if self.traces is None else self.traces[runs],
+            trace_rows=self.trace_rows[runs], trace_names=self.trace_names)
+
+    def to_pandas(self, i=0):
+        """Run ``i``'s traces as a tidy pandas ``DataFrame``: one row per recorded instant,
+        one column per trace name (``docs/outputs.md``), indexed by ``t`` (s).
+
+        ``df.attrs`` holds ``units`` (column -> unit), ``scenario``, ``controller``,
+        ``status`` and ``t_end``. Needs pandas (``pip install pandas``).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SimResult.to_pandas needs pandas: pip install pandas") from None
+        from .columns import trace_unit
+
+        data = self.trace(i)
+        df = pd.DataFrame({n: data[n] for n in self.trace_names}).set_index("t")
+        df.attrs.update(units={n: trace_unit(n) for n in self.trace_names},
+                        scenario=self.scenarios[i].name, controller=self.controllers[i],
+                        status=str(self.status[i]), t_end=float(self.t_end[i]))
+        return df
+
+    def plot(self, runs=None):
+        """The report's figures of runs of one scenario (default: every run, when they share
+        their scenario, else run 0): a list of ``(caption, matplotlib Figure)``.
+
+        Needs traces (``simulate(..., traces=True)``; ``compare`` records them by default).
+        """
+        from .report.plots import scenario_plots
+
+        if self.traces is None:
+            raise ValueError("this result has no traces: simulate with traces=True")
+        if runs is None:
+            same = all(s == self.scenarios[0] for s in self.scenarios)
+            runs = range(len(self)) if same else [0]
+        runs = list(runs)
+        if any(self.scenarios[i] != self.scenarios[runs[0]] for i in runs):
+            raise ValueError("plot: the runs must share their scenario")
+        return scenario_plots(self.scenarios[runs[0]], self.subset(runs))
+
+    def _repr_html_(self):
+        """A table of the runs (status, end time, 3-D position RMSE) for notebooks."""
+        from html import escape
+
+        rows = []
+        for i in range(len(self)):
+            m = nested(self.metrics, i)
+            cells = [self.scenarios[i].name, self.controllers[i], str(self.status[i]),
+                     f"{self.t_end[i]:.4g}"] + [
+                "–" if v is None else f"{v:.4g}"
+                for v in (m["rmse_3d"], m["after_transient"]["rmse_3d"])]
+            rows.append("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in cells) + "</tr>")
+        head = "".join(f"<th>{h}</th>" for h in (
+            "scenario", "controller", "status", "t_end [s]", "RMSE 3-D [m]",
+            "after the transient [m]"))
+        return (f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody>"
+                f"</table><p>SimResult of {len(self)} runs"
+                f"{'' if self.traces is None else ', with traces'}.</p>")
+
 
 def _pack(scenarios, cls):
     """Kernel arrays of runs that share the controller class ``cls``."""

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import shutil
 import os
 import re
 import signal
@@ -341,3 +342,82 @@ def test_process_executor_from_a_script_without_a_main_guard(tmp_path):
     assert p.returncode == 1
     assert "if __name__ == \"__main__\":" in p.stderr.strip().splitlines()[-1]
     assert "lost its worker" not in p.stderr
+
+
+_PRELOAD = '''
+"""Test preload: log every chunk a worker starts (one line: its first run's key)."""
+import os
+import ftcanalysis.batch.run as run
+
+_original = run.run_chunk
+
+
+def _logged(base, axis_keys, items, *args, **kwargs):
+    case, seed, ctrl, _ = items[0]
+    with open(os.environ["FTC_TEST_CHUNK_LOG"], "a") as fh:
+        fh.write(f"{case} {seed} {ctrl}\\n")
+    return _original(base, axis_keys, items, *args, **kwargs)
+
+
+run.run_chunk = _logged
+'''
+
+
+@pytest.mark.slow
+def test_dask_worker_killed_mid_sweep_recomputes_nothing_stored(tmp_path, reference):
+    """A real scheduler and two workers; one is killed (SIGKILL) once rows are in the store.
+    The sweep finishes on the other with the reference table, and no chunk whose rows were
+    stored before the kill is computed again (each future is released once written)."""
+    pytest.importorskip("distributed")
+    dask = shutil.which("dask") or str(Path(sys.executable).parent / "dask")
+    if not os.path.exists(dask):
+        pytest.skip("the dask command is not installed")
+    from distributed import Client
+
+    log = tmp_path / "chunks.log"
+    (tmp_path / "preload_log.py").write_text(_PRELOAD)
+    env = {**os.environ, "FTC_TEST_CHUNK_LOG": str(log),
+           "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
+    sched_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([dask, "scheduler", "--scheduler-file", str(sched_file),
+                               "--port", "0", "--no-dashboard"], env=env, cwd=tmp_path,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.time() + 60
+        while not sched_file.exists() and time.time() < deadline:
+            time.sleep(0.05)
+        address = json.loads(sched_file.read_text())["address"]
+        workers = [subprocess.Popen([dask, "worker", address, "--nthreads", "1",
+                                     "--nworkers", "1", "--no-dashboard",
+                                     "--preload", "preload_log"], env=env, cwd=tmp_path,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                   for _ in range(2)]
+        procs += workers
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        path = write(tmp_path, SMALL.format(duration=3.0, n=5))
+        out = tmp_path / "out"
+        sweep = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "sweep", str(path),
+                                  "--out", str(out), "--executor", "dask", "--scheduler",
+                                  address, "--chunk-size", "2", "-q"], cwd=ROOT, env=env,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.time() + 300
+        while time.time() < deadline and _rows(out) < 8:
+            time.sleep(0.02)
+        workers[0].send_signal(signal.SIGKILL)
+        workers[0].wait()
+        db = sqlite3.connect(f"file:{out / 'results.sqlite'}?mode=ro", uri=True)
+        stored = {tuple(map(str, r)) for r in
+                  db.execute('SELECT "case", seed, controller FROM runs')}
+        db.close()
+        _, err = sweep.communicate(timeout=600)
+        assert sweep.returncode == 0, err
+        assert table(out) == reference
+        starts = log.read_text().split("\n")[:-1]
+        again = {s for s in starts if starts.count(s) > 1}
+        assert 0 < len(stored) < len(reference)     # the kill came mid-sweep
+        assert not {tuple(s.split()) for s in again} & stored
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()

@@ -9,7 +9,55 @@ import json
 
 from .._cache import load_json, store_json
 
-__all__ = ["check", "linear_numbers", "all_hold"]
+__all__ = ["check", "linear_numbers", "all_hold", "CheckDocument", "LinearDocument",
+           "linear_html"]
+
+
+def _num(v):
+    return "–" if v is None else f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _html_table(head, rows):
+    from html import escape
+
+    h = "".join(f"<th>{escape(str(c))}</th>" for c in head)
+    body = "".join("<tr>" + "".join(f"<td>{escape(_num(c))}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
+
+
+class CheckDocument(dict):
+    """The ``ftc check`` document (a dict), shown as a table of its conditions in notebooks."""
+
+    def _repr_html_(self):
+        rows = [(c["id"], "holds" if c["holds"] else "FAILS", c["detail"])
+                for c in self["conditions"]]
+        held = sum(c["holds"] for c in self["conditions"])
+        return (_html_table(("condition", "", "numbers"), rows)
+                + f"<p>{self['scenario']}: {held} of {len(rows)} conditions hold.</p>")
+
+
+def linear_html(doc):
+    """The margins of an ``ftc linear`` document as an HTML table (healthy and at the faults)."""
+    rows = []
+    for ch, by in doc["loops"].items():
+        for name, m in by.items():
+            if not m["linear_model"]:
+                rows.append((ch, name, m["note"]) + ("",) * 6)
+                continue
+            f = m["at_faults"]
+            rows.append((ch, name, m["gain_margin"], m["gain_margin_lower"],
+                         m["phase_margin_deg"], f["rho"], f["gain_margin_lower"],
+                         f["phase_margin_deg"], m["rho_min"]))
+    return _html_table(("channel", "controller", "GM", "GM low", "PM [deg]", "ρ at faults",
+                        "GM low at faults", "PM at faults [deg]", "ρ_min"), rows)
+
+
+class LinearDocument(dict):
+    """The ``ftc linear`` document (a dict), shown as a table of the margins in notebooks."""
+
+    def _repr_html_(self):
+        return linear_html(self) + f"<p>{self['scenario']}: loops at hover.</p>"
 
 
 def check(scenario, trace=None, use_cache=True):
@@ -35,8 +83,8 @@ def check(scenario, trace=None, use_cache=True):
         return evaluate(scenario, trace)
 
     if trace is not None:
-        return _plain(compute())
-    return _cached("check", scenario, compute, use_cache)
+        return CheckDocument(_plain(compute()))
+    return CheckDocument(_cached("check", scenario, compute, use_cache))
 
 
 def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
@@ -57,7 +105,7 @@ def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
 
         return linear_analysis(scenario, controllers).numbers
 
-    return _cached("linear", scenario, compute, use_cache, controllers)
+    return LinearDocument(_cached("linear", scenario, compute, use_cache, controllers))
 
 
 def _plain(doc):

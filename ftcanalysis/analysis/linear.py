@@ -395,6 +395,13 @@ class LinearAnalysis:
     observers: dict = field(default_factory=dict)
     numbers: dict = field(default_factory=dict)
 
+    def _repr_html_(self):
+        from .cached import linear_html
+
+        return (linear_html(self.numbers) + f"<p>{self.numbers['scenario']}: python-control "
+                "systems in <code>.loops</code>, <code>.closed_loops</code>, "
+                "<code>.observers</code>.</p>")
+
 
 def linear_analysis(scenario, controllers=None):
     """Linear analysis of every channel and controller of a scenario at hover.

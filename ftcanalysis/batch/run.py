@@ -220,19 +220,30 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
     except ImportError:
         raise StoreError("the dask executor needs the dask extra: pip install '.[dask]'") \
             from None
+    import importlib.util
+
     cluster = None
+    dashboard = importlib.util.find_spec("bokeh") is not None
     if scheduler:
         client = Client(scheduler)
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+                               dashboard_address=":0" if dashboard else None, silence_logs=40)
         client = Client(cluster)
     try:
+        if dashboard and client.dashboard_link:
+            print(f"ftc sweep: dask dashboard at {client.dashboard_link}", file=sys.stderr,
+                  flush=True)
         base = client.scatter(spec.base, broadcast=True)
-        futures = [client.submit(run_chunk, base, spec.axis_keys, chunk, 1, plugins, pure=False)
-                   for chunk in chunks]
-        for fut in as_completed(futures):
+        pending = as_completed(
+            client.submit(run_chunk, base, spec.axis_keys, chunk, 1, plugins, pure=False)
+            for chunk in chunks)
+        for fut in pending:
             write(fut.result(), bar)
+            # the rows are in the store: let the cluster forget the chunk, so that a worker
+            # lost later does not make the scheduler compute it again
+            fut.release()
+            del fut
     finally:
         client.close()
         if cluster is not None:

@@ -152,6 +152,14 @@ def scenario_figures(scenario, result):
     """Figures of one scenario under its controllers: list of ``(caption, svg)``."""
     import matplotlib
 
+    with matplotlib.rc_context(_RC):
+        return [(caption, to_svg(fig)) for caption, fig in scenario_plots(scenario, result)]
+
+
+def scenario_plots(scenario, result):
+    """Figures of one scenario under its controllers: list of ``(caption, Figure)``."""
+    import matplotlib
+
     figs = []
     traces = [result.trace(i) for i in range(len(result))]
     names = result.controllers
@@ -174,7 +182,7 @@ def scenario_figures(scenario, result):
         _mark_events([ax[0, 1]], events, legend=True)
         ax[0, 1].legend(loc="best")
         figs.append(("Path against the reference (dotted; x marks where a run diverged)."
-                     + note, to_svg(fig)))
+                     + note, fig))
 
         fig, ax = _figure(3, sharex=True)
         for r, ch in enumerate("xyz"):
@@ -184,7 +192,7 @@ def scenario_figures(scenario, result):
         _mark_events(ax[:, 0], events, legend=True)
         ax[0, 0].legend(loc="best", ncols=4)
         ax[2, 0].set(xlabel="t [s]")
-        figs.append(("Position errors, reference minus position." + note, to_svg(fig)))
+        figs.append(("Position errors, reference minus position." + note, fig))
 
         fig, ax = _figure(3, sharex=True)
         for r, ch in enumerate(("roll", "pitch", "yaw")):
@@ -195,7 +203,7 @@ def scenario_figures(scenario, result):
         ax[0, 0].legend(loc="best", ncols=4)
         ax[2, 0].set(xlabel="t [s]")
         figs.append(("Attitude errors: commanded (filtered) attitude minus attitude." + note,
-                     to_svg(fig)))
+                     fig))
 
         fig, ax = _figure(4, len(traces), height=1.6, sharex=True)
         units = ("N", "N m", "N m", "N m")
@@ -218,7 +226,7 @@ def scenario_figures(scenario, result):
         figs.append(("Control inputs: the band is the range the commanded input U covers in "
                      f"each of {BINS} time bins (a wide band is chattering), the solid line its "
                      "mean, the dashed line the mean applied input after the fault "
-                     "(u = ρ U + α f)." + note, to_svg(fig)))
+                     "(u = ρ U + α f)." + note, fig))
 
         if "ndo-smc" in names:
             k = names.index("ndo-smc")
@@ -239,7 +247,7 @@ def scenario_figures(scenario, result):
             ax[2, 1].set(xlabel="t [s]")
             figs.append(("NDO-SMC: true lumped disturbance D (what the nominal model leaves out; "
                          "its range and mean per time bin, as for the inputs) against the "
-                         "observer's estimate D̂." + note, to_svg(fig)))
+                         "observer's estimate D̂." + note, fig))
     return figs
 
 
