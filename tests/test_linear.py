@@ -245,3 +245,22 @@ def test_python_control_objects_carry_names(analysis):
     G = analysis.observers["attitude"]
     assert (G.name, G.input_labels, G.output_labels) == ("observer_attitude", ["D"], ["Dhat"])
     assert analysis.plants["z"].name == "plant_z"
+
+
+def test_python_control_margin_is_the_one_nearest_to_one(analysis):
+    """docs/analysis.md: ct.margin returns the gain margin nearest to 1 on a log scale, which
+    is gain_margin_lower (the one a fault eats into) for these loops; PM agrees."""
+    import control as ct
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for ch, by in analysis.loops.items():
+            for name, L in by.items():
+                m = analysis.numbers["loops"][ch][name]
+                gm, pm, _, _ = ct.margin(L)
+                candidates = [g for g in (m["gain_margin"], m["gain_margin_lower"])
+                              if 0 < g < np.inf]
+                want = min(candidates, key=lambda g: abs(np.log(g))) if candidates else np.inf
+                assert gm == pytest.approx(want, rel=1e-6), (ch, name)
+                assert pm == pytest.approx(m["phase_margin_deg"], rel=1e-6), (ch, name)
+                assert L.name == f"loop_{ch}_{name.replace('-', '_')}"

@@ -289,6 +289,26 @@ def test_wheel_ships_the_templates_and_reports_from_any_folder(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert (elsewhere / "reports" / "paper" / "index.html").is_file()
+    # a newcomer's first session, from the installed package alone, in an empty folder
+    first = tmp_path / "first"
+    first.mkdir()
+    session = (
+        "import json, sys\n"
+        "from ftcanalysis.cli import main\n"
+        "assert main(['scenarios']) == 0 and main(['scenarios', '--show', 'paper-fault']) == 0\n"
+        "assert main(['keys', 'trajectory']) == 0 and main(['sweeps']) == 0\n"
+        "open('mine.toml', 'w').write('base = \"paper-fault-accel\"\\nduration = 2.0\\n'\n"
+        "                             '[trajectory]\\nkind = \"hover\"\\n')\n"
+        "assert main(['compare', '--scenario', 'mine.toml']) == 0\n"
+        "assert main(['sweep', 'roll-effectiveness', '--executor', 'local', '-q']) == 0\n")
+    p = subprocess.run([sys.executable, "-c", session], cwd=first, env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "scenario mine:" in p.stdout and "rmse_x[m]" in p.stdout
+    assert "roll-effectiveness" in p.stdout and "faults.rho" in p.stdout
+    summary = json.loads((first / "reports" / "sweeps" / "roll-effectiveness" / "summary.json")
+                         .read_text())
+    assert summary["runs"] == 60 and summary["units"]["controllers"]["rmse_mean"] == "m"
 
 
 def test_sweep_page_at_400_px(tmp_path):
