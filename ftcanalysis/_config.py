@@ -37,8 +37,12 @@ def format_value(v):
 
 
 def _suggest(word, options):
-    close = difflib.get_close_matches(str(word), list(options), n=1, cutoff=0.5)
-    return f"; did you mean '{close[0]}'?" if close else ""
+    """``; did you mean 'x'?`` (the closest option) and the valid options of the table."""
+    options = [str(o) for o in options]
+    close = difflib.get_close_matches(str(word), options, n=1, cutoff=0.5)
+    shown = ", ".join(options[:16]) + (", ..." if len(options) > 16 else "")
+    valid = f" (valid: {shown})" if options else ""
+    return (f"; did you mean '{close[0]}'?" if close else "") + valid
 
 
 def line_safe(text):

@@ -32,12 +32,22 @@ def keys_markdown():
     rows = [[f"`{r['key']}`", r["type"], r["unit"] or "", "" if r["default"] is None
              else f"`{r['default']}`", r["range"], r["description"]]
             for r in describe_keys(Scenario)]
-    return (_HEAD + "# Scenario keys\n\nEvery key of a scenario file (or of `--set KEY=VALUE`), "
-            "with the built-in controllers' tables; `ftc keys [PREFIX]` prints the same, with "
-            "the keys of loaded plugins. A scenario file names a `base` (built-in name or "
-            "file, default `paper-nominal`) and overrides any of these; `name` defaults to the "
-            "file's name. `ftc scenarios --show NAME` prints a whole scenario.\n\n"
-            + _table(["key", "type", "unit", "default", "range", "description"], rows))
+    from .batch.spec import SWEEP_KEYS
+
+    sweep = [[f"`{k}`", kind.__name__.replace("dict", "table").replace("list", "array"), unit,
+              f"`{default}`" if default else "", meaning]
+             for k, (kind, unit, default, meaning) in SWEEP_KEYS.items()]
+    return (_HEAD + "# Scenario and sweep keys\n\n## Scenario files\n\nEvery key of a "
+            "scenario file (or of `--set KEY=VALUE`), with the built-in controllers' tables; "
+            "`ftc keys [PREFIX]` prints the same, with the keys of loaded plugins. A scenario "
+            "file names a `base` (built-in name or file, default `paper-nominal`) and "
+            "overrides any of these; `name` defaults to the file's name. `ftc scenarios "
+            "--show NAME` prints a whole scenario.\n\n"
+            + _table(["key", "type", "unit", "default", "range", "description"], rows)
+            + "\n## Sweep files\n\nThe top-level keys of a sweep file (`ftc sweeps --show "
+              "NAME` prints a shipped one). Axis keys and `[set]` keys are scenario keys "
+              "above.\n\n"
+            + _table(["key", "type", "unit", "default", "description"], sweep))
 
 
 def outputs_markdown():

@@ -225,6 +225,7 @@ def test_a_mistyped_table_is_named_with_the_closest_one(capsys, key, closest):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert f"did you mean '{closest}'?" in err[0] and key.split(".")[0] in err[0]
+    assert "(valid: " in err[0] and f" {closest}," in err[0]      # the table's valid keys
 
 
 def test_shipped_sweeps_are_listed_and_run_by_name(tmp_path, capsys):

@@ -310,6 +310,19 @@ def test_sweep_names_are_never_paths(name, tmp_path, capsys, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["n.toml"]
 
 
+def test_progress_counts_runs_not_chunks(tmp_path):
+    """One chunk of 20 runs reports after every PROGRESS_STEP runs, and the rows equal those
+    of the same chunk without progress."""
+    from ftcanalysis.batch.run import PROGRESS_STEP, run_chunk
+
+    spec = load_sweep(write(tmp_path, SMALL.format(duration=1.0, n=5)))
+    items = [(c, s, ctrl, spec.cases[c]) for c, s, ctrl in spec.runs()[:20]]
+    told = []
+    rows = run_chunk(spec.base, spec.axis_keys, items, progress=told.append)
+    assert told == [PROGRESS_STEP, PROGRESS_STEP, 20 - 2 * PROGRESS_STEP]
+    assert rows == run_chunk(spec.base, spec.axis_keys, items)
+
+
 def test_progress_lines_when_stderr_is_not_a_terminal_and_quiet(tmp_path):
     """Piped stderr gets plain progress lines (runs done, rate, time left) and a last line at
     100 %; -q gives none. The default chunk size makes at least 4 chunks per worker."""

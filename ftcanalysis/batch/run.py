@@ -56,7 +56,11 @@ def _cell(value):
         else json.dumps(value)
 
 
-def run_chunk(base, axis_keys, items, threads=1, plugins=()):
+#: Runs simulated together inside a chunk between two progress reports.
+PROGRESS_STEP = 8
+
+
+def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
     """Simulate one chunk; returns its store rows.
 
     Parameters
@@ -69,6 +73,9 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=()):
         numba threads for this call (1 in pool workers, so that workers do not oversubscribe).
     plugins : sequence of str
         Plugin files that register the sweep's user controllers (loaded once per process).
+    progress : callable or queue, optional
+        Told the number of runs finished after every :data:`PROGRESS_STEP` runs (a callable
+        is called with it; a queue, from a worker process, is ``put`` it).
     """
     import numba
 
@@ -84,7 +91,17 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=()):
             if (case, seed) not in cache:
                 cache[case, seed] = build(Scenario, case_table(base, axis_keys, values, seed))
             scenarios.append(cache[case, seed])
-        result = simulate(scenarios, [it[2] for it in items], traces=False)
+        names = [it[2] for it in items]
+        if progress is None:
+            result = simulate(scenarios, names, traces=False)
+        else:
+            report = progress if callable(progress) else progress.put
+            parts = []
+            for k in range(0, len(items), PROGRESS_STEP):
+                parts.append(simulate(scenarios[k:k + PROGRESS_STEP],
+                                      names[k:k + PROGRESS_STEP], traces=False))
+                report(len(parts[-1]))
+            result = _concat(parts)
     finally:
         numba.set_num_threads(previous)
     rows = []
@@ -95,6 +112,20 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=()):
                      float(result.t_end[i]),
                      *(None if not math.isfinite(v) else v for v in metrics)))
     return rows
+
+
+def _concat(parts):
+    """One result of the runs of several results (status, end times and metrics)."""
+    import numpy as np
+
+    first = parts[0]
+    return type(first)(
+        scenarios=[s for p in parts for s in p.scenarios],
+        controllers=[c for p in parts for c in p.controllers],
+        status=np.concatenate([p.status for p in parts]),
+        t_end=np.concatenate([p.t_end for p in parts]),
+        metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics},
+        traces=None, trace_rows=np.concatenate([p.trace_rows for p in parts]))
 
 
 def _chunks(spec, todo, size):
@@ -161,27 +192,67 @@ def _unguarded_main():
 
 
 def _run_local(spec, chunks, write, bar, plugins):
+    progress = None if bar is None else bar.update
     for chunk in chunks:
-        write(run_chunk(spec.base, spec.axis_keys, chunk, threads=1, plugins=plugins), bar)
+        write(run_chunk(spec.base, spec.axis_keys, chunk, threads=1, plugins=plugins,
+                        progress=progress), None)
+
+
+_WORKER = {}      # in a pool worker only: the queue its chunks report finished runs to
+
+
+def _worker_init(queue):
+    _WORKER["progress"] = queue
+
+
+def _worker_chunk(base, axis_keys, items, plugins):
+    return run_chunk(base, axis_keys, items, 1, plugins, progress=_WORKER.get("progress"))
+
+
+def _drain(queue, bar, stop):
+    """Move the workers' run counts to the progress display until ``stop`` is set."""
+    import queue as queues
+
+    while not stop.is_set():
+        try:
+            bar.update(queue.get(timeout=0.2))
+        except queues.Empty:
+            continue
+        except (OSError, EOFError, ValueError):      # a worker died while writing to it
+            return
 
 
 def _run_process(spec, chunks, write, bar, workers, plugins):
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
+    import threading
 
     # spawn, not fork: numba's thread pool in this process must not be forked
     context = multiprocessing.get_context("spawn")
+    queue = stop = None
+    if bar is not None:             # per-run progress: workers count their finished runs
+        queue, stop = context.Queue(), threading.Event()
+        threading.Thread(target=_drain, args=(queue, bar, stop), daemon=True).start()
+    try:
+        _process_loop(spec, chunks, write, workers, plugins, context, queue)
+    finally:
+        if stop is not None:
+            stop.set()
+
+
+def _process_loop(spec, chunks, write, workers, plugins, context, queue):
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     pending = list(range(len(chunks)))
     attempts = [0] * len(chunks)
     while pending:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                   initializer=_worker_init, initargs=(queue,))
         futures = {}
         try:
             for k in pending:
                 attempts[k] += 1
-                futures[pool.submit(run_chunk, spec.base, spec.axis_keys, chunks[k], 1,
+                futures[pool.submit(_worker_chunk, spec.base, spec.axis_keys, chunks[k],
                                     plugins)] = k
             broken = []
             waiting = set(futures)
@@ -194,7 +265,7 @@ def _run_process(spec, chunks, write, bar, workers, plugins):
                     except BrokenProcessPool:
                         broken.append(k)
                         continue
-                    write(rows, bar)
+                    write(rows, None)
                     pending.remove(k)
             if broken and len(pending) == len(chunks) and _unguarded_main():
                 raise StoreError(

@@ -29,16 +29,36 @@ from ..controllers import (
 )
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 
-__all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS"]
+__all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS", "SWEEP_KEYS",
+           "shipped_sweeps", "resolve_sweep"]
 
 AXIS_FORMS = ("linspace", "logspace", "values")
 _SLUG = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 MAX_RUNS = 5_000_000
 #: Largest seed (the store keeps seeds as SQLite integers; a sweep adds up to ``seeds``).
 MAX_SEED = 2**62
-_TOP = {"name": str, "description": str, "base": str, "controllers": list, "plugins": list,
-        "failure_threshold": float, "seeds": int, "seed": int, "samples": int,
-        "sample_seed": int, "set": dict, "axes": dict}
+#: The keys of a sweep file: type, unit, default and meaning (``docs/keys.md`` is made from it).
+SWEEP_KEYS = {
+    "name": (str, "", "the file's name", "the sweep's name and default output folder "
+             "reports/sweeps/NAME (letters, digits, '.', '_', '-')"),
+    "description": (str, "", "", "one line for the page and ftc sweeps"),
+    "base": (str, "", "paper-nominal", "built-in scenario or scenario file (relative to "
+             "the sweep file)"),
+    "controllers": (list, "", "every registered one", "controller names"),
+    "plugins": (list, "", "[]", "plugin files that register controllers (relative to the "
+                "sweep file)"),
+    "failure_threshold": (float, "m", "0.5", "a run fails when it diverges or its rmse_3d "
+                          "exceeds this"),
+    "seeds": (int, "", "1", "runs of every case with scenario seeds seed, seed + 1, ..."),
+    "seed": (int, "", "0", "first scenario seed"),
+    "samples": (int, "", "", "draw this many random cases from the axes instead of their "
+                "cartesian product"),
+    "sample_seed": (int, "", "0", "seed of the random draws of samples"),
+    "set": (dict, "", "{}", "overrides of the base, as with --set KEY=VALUE"),
+    "axes": (dict, "", "{}", "scenario key = [values] | { linspace = [a, b, n] } | "
+             "{ logspace = [a, b, n] } | { values = [...] }"),
+}
+_TOP = {key: kind for key, (kind, *_) in SWEEP_KEYS.items()}
 
 
 @dataclass(frozen=True)
@@ -262,7 +282,7 @@ def load_sweep(path):
         if key in data and not 0 <= data[key] <= MAX_SEED:
             problems.append(_problem(source, key, f"must be within [0, {MAX_SEED}] "
                                      f"(got {data[key]})"))
-    if data.get("failure_threshold", 1.0) <= 0:
+    if data.get("failure_threshold", 0.5) <= 0:
         problems.append(_problem(source, "failure_threshold",
                                  f"must be > 0 (got {data['failure_threshold']})"))
     for i, rel in enumerate(data.get("plugins", [])):
