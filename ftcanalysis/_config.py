@@ -30,6 +30,45 @@ def _key(f):
     return f.metadata.get("key", f.name)
 
 
+#: Largest scenario or sweep file read (bytes): such files are a few kB.
+MAX_FILE_BYTES = 4 * 2**20
+
+
+def read_toml_file(path, missing):
+    """``(dict, text)`` of a TOML file, with one-line errors naming it.
+
+    Only a regular file of at most :data:`MAX_FILE_BYTES` is read (not ``/dev/zero``, not a
+    FIFO that would block); nesting too deep for the parser is an error, not a traceback.
+    ``missing`` is the message when the file does not exist.
+    """
+    import os
+    import stat
+    import tomllib
+
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise ConfigError([f"{path}: {missing}"]) from None
+    except OSError as exc:
+        raise ConfigError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ConfigError([f"{path}: not a regular file"])
+    if info.st_size > MAX_FILE_BYTES:
+        raise ConfigError([f"{path}: {info.st_size} bytes; a scenario or sweep file may have "
+                           f"at most {MAX_FILE_BYTES}"])
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        text = raw.decode("utf-8")
+        return tomllib.loads(text), text
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError([f"{path}: not valid TOML ({exc})"]) from None
+    except RecursionError:
+        raise ConfigError([f"{path}: arrays or tables nested too deep"]) from None
+
+
 def format_value(v):
     """Short printable form of a user value for error messages."""
     text = repr(v) if not isinstance(v, bool) else str(v).lower()

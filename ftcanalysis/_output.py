@@ -23,7 +23,8 @@ __all__ = ["plain", "dumps", "write_atomic", "write_json", "check_out_dir", "REP
 REPORT_FILES = frozenset({"index.html", "metrics.json", "data"})
 SIMULATE_FILES = frozenset({"traces.csv", "metrics.json"})
 SWEEP_FILES = frozenset({"results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
-                         "results.sqlite-journal", "results.csv", "summary.json", "index.html"})
+                         "results.sqlite-journal", "results.sqlite-lock", "results.csv",
+                         "summary.json", "index.html"})
 
 
 def plain(doc):

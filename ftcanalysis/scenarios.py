@@ -20,6 +20,7 @@ from ._config import (
     line_safe,
     merge,
     parse_key,
+    read_toml_file,
     set_key,
     to_dict,
 )
@@ -182,16 +183,8 @@ def parse_overrides(items, source="--set"):
 
 
 def _read_toml(path):
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError([f"{path}: no such file or built-in scenario"
-                           + _closest_builtin(str(path))]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError([f"{path}: not valid TOML ({exc})"]) from None
+    return read_toml_file(path, "no such file or built-in scenario"
+                          + _closest_builtin(str(path)))[0]
 
 
 def _closest_builtin(name):

@@ -256,3 +256,143 @@ def test_formula_cells_are_neutralised_in_results_csv(tmp_path, capsys):
     # numbers keep their sign
     with open(out / "results.csv", newline="") as fh:
         assert all(not r["t_end"].startswith("'") for r in csv.DictReader(fh))
+
+
+# --- second pass (issue 15): inputs that are not files, stores, schedulers, extremes -------
+
+SWEEP = ('name = "h"\nbase = "paper-fault-accel"\ncontrollers = ["pid"]\n[set]\n'
+         'duration = 1.0\n[axes]\n"faults.rho[1]" = [0.5, 1.0]\n')
+
+
+def _one_error_line(capsys, code):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) >= 1 and "Traceback" not in "\n".join(err), err
+    return err
+
+
+def test_deep_nesting_is_an_error_not_a_recursion_traceback(tmp_path, capsys):
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 600 + "]" * 600 + "\n")
+    err = _one_error_line(capsys, main(["simulate", "--scenario", str(path), "--controller",
+                                        "pid"]))
+    assert err == [f"{path}: arrays or tables nested too deep"]
+    err = _one_error_line(capsys, main(["sweep", str(path), "--out", str(tmp_path / "o")]))
+    assert "nested too deep" in err[0] and not (tmp_path / "o").exists()
+
+
+def test_devices_and_fifos_are_not_read(tmp_path, capsys):
+    """/dev/zero would be read until memory runs out and a FIFO would block: neither is a
+    regular file, which is said at once (as a scenario, as a sweep file and as a base)."""
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    for path in ("/dev/zero", str(fifo)):
+        err = _one_error_line(capsys, main(["simulate", "--scenario", path, "--controller",
+                                            "pid"]))
+        assert err == [f"{path}: not a regular file"]
+        err = _one_error_line(capsys, main(["sweep", path, "--out", str(tmp_path / "o")]))
+        assert err == [f"{path}: not a regular file"]
+    child = tmp_path / "child.toml"
+    child.write_text('name = "c"\nbase = "/dev/zero"\n')
+    err = _one_error_line(capsys, main(["simulate", "--scenario", str(child), "--controller",
+                                        "pid"]))
+    assert any("base:" in line for line in err)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * (5 * 2**20) + "\n")
+    err = _one_error_line(capsys, main(["simulate", "--scenario", str(big), "--controller",
+                                        "pid"]))
+    assert "a scenario or sweep file may have at most" in err[0]
+
+
+def test_random_bytes_as_the_store_with_resume(tmp_path, capsys):
+    sweep = tmp_path / "h.toml"
+    sweep.write_text(SWEEP)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.sqlite").write_bytes(np.random.default_rng(0).bytes(4096))
+    err = _one_error_line(capsys, main(["sweep", str(sweep), "--out", str(out), "--resume"]))
+    assert err[0].startswith(f"{out / 'results.sqlite'}: not a results store")
+
+
+def test_a_second_sweep_on_a_store_in_use_gets_a_lock_message(tmp_path, capsys):
+    """The test holds the store's lock as a running sweep would (no race: the lock is taken
+    before the second sweep starts)."""
+    from ftcanalysis.batch.store import store_lock
+
+    sweep = tmp_path / "h.toml"
+    sweep.write_text(SWEEP)
+    out = tmp_path / "out"
+    assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
+    capsys.readouterr()
+    before = (out / "results.sqlite").read_bytes()
+    held = store_lock(str(out / "results.sqlite"))
+    try:
+        for flag in ("--resume", "--force"):
+            err = _one_error_line(capsys, main(["sweep", str(sweep), "--out", str(out), flag,
+                                                "--executor", "local"]))
+            assert err == [f"{out / 'results.sqlite'}: in use by another running sweep (wait "
+                           "for it to end, or choose another --out)"]
+    finally:
+        held.close()
+    assert (out / "results.sqlite").read_bytes() == before       # --force deleted nothing
+
+
+def test_resume_refuses_a_store_of_another_version(tmp_path, capsys):
+    sweep = tmp_path / "h.toml"
+    sweep.write_text(SWEEP)
+    out = tmp_path / "out"
+    assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
+    db = sqlite3.connect(out / "results.sqlite")
+    with db:
+        db.execute("UPDATE meta SET value = '0123456789abcdef' WHERE key = 'source'")
+    db.close()
+    capsys.readouterr()
+    err = _one_error_line(capsys, main(["sweep", str(sweep), "--out", str(out), "--resume"]))
+    assert "written by another version of ftcanalysis" in err[0] and "0123456789ab" in err[0]
+    assert main(["sweep", str(sweep), "--out", str(out), "--force", "--executor", "local",
+                 "-q"]) == 0
+
+
+@pytest.mark.parametrize("override", ["vehicle.mass=1e-12",
+                                      "controllers.pid.position.kp=1e308"])
+def test_numerically_extreme_values_give_not_computable_entries(override, capsys):
+    code = main(["linear", "--scenario", "paper-nominal", "--set", override, "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    notes = [m["note"] for by in doc["loops"].values() for m in by.values()
+             if not m["linear_model"]]
+    assert notes and all(n.startswith("not computable (") for n in notes)
+
+
+@pytest.mark.slow
+def test_bad_dask_schedulers_end_in_one_line_and_leave_nothing(tmp_path, capsys):
+    """Not an address; a closed port; a server that answers HTTP (speaks only when spoken
+    to): each is exit 2 with one line, within the connect timeout, and no output folder."""
+    pytest.importorskip("distributed")
+    import socket
+    import threading
+
+    sweep = tmp_path / "h.toml"
+    sweep.write_text(SWEEP)
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(1)
+    silent = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+    closed = socket.socket()
+    closed.bind(("127.0.0.1", 0))
+    refused = f"tcp://127.0.0.1:{closed.getsockname()[1]}"
+    closed.close()
+    stop = threading.Event()
+    threading.Thread(target=lambda: stop.wait(30), daemon=True).start()
+    cases = {"not a url!!": "is not a dask scheduler address",
+             refused: "no dask scheduler at",
+             silent: "sent nothing within"}
+    try:
+        for address, message in cases.items():
+            out = tmp_path / f"out{len(message)}"
+            err = _one_error_line(capsys, main(["sweep", str(sweep), "--out", str(out),
+                                                "--executor", "dask", "--scheduler",
+                                                address]))
+            assert message in err[-1] and not out.exists(), (address, err)
+    finally:
+        stop.set()
+        listener.close()

@@ -84,10 +84,15 @@ def linearize_hover(vehicle):
     Named ``hover``, with the plant's signal names: inputs u1..u4, d1..d6; states and outputs
     x .. yaw_rate.
     """
+    import warnings
+
     ueq = np.zeros(10)
     ueq[0] = vehicle.mass * vehicle.g
-    return _ct().linearize(hover_plant(vehicle), np.zeros(N_STATES), ueq, copy_names=True,
-                           name="hover")
+    with warnings.catch_warnings():
+        # finite differences of an extreme vehicle overflow; the loops then say so
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _ct().linearize(hover_plant(vehicle), np.zeros(N_STATES), ueq, copy_names=True,
+                               name="hover")
 
 
 def channel_plant(lin, ch, command_filter, vehicle):
@@ -259,11 +264,16 @@ def loop_margins(L, plant=None, ctrl=None):
     nearest to 1 on a log scale (for most loops here the lower one); ``rho_min`` equals
     ``gain_margin_lower``.
     """
+    import contextlib
+    import io
     import warnings
 
     ct = _ct()
-    with warnings.catch_warnings():
-        # python-control compares NaN phases while it looks for crossings of marginal loops
+    if not all(np.all(np.isfinite(np.asarray(m))) for m in (L.A, L.B, L.C, L.D)):
+        raise ValueError("the loop has non-finite coefficients")
+    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+        # python-control compares NaN phases while it looks for crossings of marginal loops,
+        # and prints some conversion errors: neither may reach the user's stdout
         warnings.simplefilter("ignore", RuntimeWarning)
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=True)
     gm, pm, wpc, wgc = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (gm, pm, wpc, wgc))
@@ -403,6 +413,43 @@ class LinearAnalysis:
                 "<code>.observers</code>.</p>")
 
 
+def _loop_document(out, ch, name, plant, scenario, freqs, amps):
+    """The ``ftc linear`` entry of one loop; fills ``out``'s python-control systems."""
+    K = controller(ch, name, scenario)
+    if K is None:
+        return {"linear_model": False, "note": NO_LINEAR_MODEL}
+    rho = float(scenario.faults.rho[ACTUATOR[ch]])
+    label = name.replace("-", "_")
+    L = loop(plant, K, name=f"loop_{ch}_{label}")
+    cl = closed_loop(plant, K, name=f"closed_loop_{ch}_{label}")
+    out.controllers[ch][name], out.loops[ch][name] = K, L
+    out.closed_loops[ch][name] = cl
+    doc = {"linear_model": True, **loop_margins(L, plant, K)}
+    Lf = _ct().ss(L.A, L.B, rho * L.C, rho * L.D, inputs=["u"], outputs=["L"],
+                  name=f"loop_{ch}_{label}_at_faults") if rho != 1.0 else L
+    out.faulty_loops[ch][name] = Lf
+    faulty = loop_margins(Lf) if rho != 1.0 else doc
+    doc["at_faults"] = {"rho": rho, **{k: faulty.get(k) for k in MARGIN_KEYS}}
+    doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
+    if ch in DRIVING_ANGLE:
+        doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario)
+    e_of_d = cl[1, 0]
+    gains = {w: float(np.abs(e_of_d(1j * w))) for w in freqs}
+    doc["disturbance_gain"] = {f"{w:g}": g for w, g in gains.items()}
+    doc["predicted_error_amplitude"] = {f"{w:g}": gains[w] * amps[w] for w in freqs}
+    return doc
+
+
+#: What ``ftc linear`` shows for a loop whose numbers cannot be computed.
+NOT_COMPUTABLE = "not computable"
+_NOT_COMPUTABLE = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _reason(exc):
+    text = " ".join(str(exc).split())
+    return (text[:100] + "...") if len(text) > 100 else text or type(exc).__name__
+
+
 def linear_analysis(scenario, controllers=None):
     """Linear analysis of every channel and controller of a scenario at hover.
 
@@ -429,7 +476,6 @@ def linear_analysis(scenario, controllers=None):
         out.plants[ch] = plant
         out.controllers[ch], out.loops[ch], out.closed_loops[ch] = {}, {}, {}
         out.faulty_loops[ch] = {}
-        rho = float(scenario.faults.rho[ACTUATOR[ch]])
         loops_doc[ch] = {}
         freqs = _frequencies(scenario, (ch,))
         amps = {}
@@ -437,29 +483,15 @@ def linear_analysis(scenario, controllers=None):
             if d.channel == ch and d.kind in ("sine", "cosine") and d.omega > 0:
                 amps[float(d.omega)] = amps.get(float(d.omega), 0.0) + abs(d.amplitude)
         for name in controllers:
-            K = controller(ch, name, scenario)
-            if K is None:
-                loops_doc[ch][name] = {"linear_model": False, "note": NO_LINEAR_MODEL}
-                continue
-            label = name.replace("-", "_")
-            L = loop(plant, K, name=f"loop_{ch}_{label}")
-            cl = closed_loop(plant, K, name=f"closed_loop_{ch}_{label}")
-            out.controllers[ch][name], out.loops[ch][name] = K, L
-            out.closed_loops[ch][name] = cl
-            doc = {"linear_model": True, **loop_margins(L, plant, K)}
-            Lf = _ct().ss(L.A, L.B, rho * L.C, rho * L.D, inputs=["u"], outputs=["L"],
-                          name=f"loop_{ch}_{label}_at_faults") if rho != 1.0 else L
-            out.faulty_loops[ch][name] = Lf
-            faulty = loop_margins(Lf) if rho != 1.0 else doc
-            doc["at_faults"] = {"rho": rho, **{k: faulty.get(k) for k in MARGIN_KEYS}}
-            doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
-            if ch in DRIVING_ANGLE:
-                doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario)
-            e_of_d = cl[1, 0]
-            gains = {w: float(np.abs(e_of_d(1j * w))) for w in freqs}
-            doc["disturbance_gain"] = {f"{w:g}": g for w, g in gains.items()}
-            doc["predicted_error_amplitude"] = {f"{w:g}": gains[w] * amps[w] for w in freqs}
-            loops_doc[ch][name] = doc
+            try:
+                loops_doc[ch][name] = _loop_document(out, ch, name, plant, scenario, freqs, amps)
+            except _NOT_COMPUTABLE as exc:
+                # a valid but numerically extreme scenario (a mass of 1e-12 kg, gains of
+                # 1e308): the entry says so instead of the analysis failing
+                for table in (out.controllers, out.loops, out.closed_loops, out.faulty_loops):
+                    table[ch].pop(name, None)
+                loops_doc[ch][name] = {"linear_model": False,
+                                       "note": f"{NOT_COMPUTABLE} ({_reason(exc)})"}
     obs = scenario.controllers["ndo-smc"].observer
     obs_doc = {}
     for loop_name, gains, chans in (("position", obs.position, CHANNELS[:3]),

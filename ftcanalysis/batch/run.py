@@ -28,7 +28,7 @@ from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
 from ..simulator import simulate
 from .spec import case_table
-from .store import ResultStore, StoreError
+from .store import ResultStore, StoreError, store_lock
 from .summary import summarize
 
 __all__ = ["EXECUTORS", "run_sweep", "SweepOutcome", "run_chunk"]
@@ -285,6 +285,55 @@ def _process_loop(spec, chunks, write, workers, plugins, context, queue):
         pool.shutdown(wait=True)
 
 
+#: Seconds to wait for a dask scheduler to answer.
+CONNECT_TIMEOUT = 10
+
+
+def check_scheduler(address):
+    """Raise StoreError unless ``address`` is a dask scheduler address (``tcp://host:port``)."""
+    import re
+
+    m = re.fullmatch(r"(tcp|tls)://([A-Za-z0-9._-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})", address)
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise StoreError(f"--scheduler: {address!r} is not a dask scheduler address "
+                         "(tcp://HOST:PORT)")
+
+
+def _probe(address):
+    """Raise StoreError unless something at ``address`` (tcp) speaks first, as a dask
+    scheduler does after accepting a connection (an HTTP server or a silent listener waits)."""
+    import socket
+
+    host, port = address[len("tcp://"):].rsplit(":", 1)
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)),
+                                      timeout=CONNECT_TIMEOUT) as sock:
+            sock.settimeout(CONNECT_TIMEOUT)
+            if not sock.recv(1):
+                raise ConnectionError("closed the connection")
+    except TimeoutError:
+        raise StoreError(f"--scheduler: {address} accepted but sent nothing within "
+                         f"{CONNECT_TIMEOUT} s: not a dask scheduler") from None
+    except OSError as exc:
+        raise StoreError(f"--scheduler: no dask scheduler at {address} "
+                         f"({exc.strerror or exc})") from None
+
+
+def _connect(address):
+    from distributed import Client
+
+    if address.startswith("tcp://"):
+        _probe(address)
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise StoreError(f"--scheduler: no dask scheduler answered at {address} within "
+                         f"{CONNECT_TIMEOUT} s ({type(exc).__name__})") from None
+    except Exception as exc:        # something else answered: an HTTP server, garbage
+        raise StoreError(f"--scheduler: {address} did not answer as a dask scheduler "
+                         f"({type(exc).__name__})") from None
+
+
 def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
     try:
         from distributed import Client, LocalCluster, as_completed
@@ -296,7 +345,7 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
     cluster = None
     dashboard = importlib.util.find_spec("bokeh") is not None
     if scheduler:
-        client = Client(scheduler)
+        client = _connect(scheduler)
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0" if dashboard else None, silence_logs=40)
@@ -322,7 +371,7 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
 
 
 def _clear(out_dir):
-    for name in SWEEP_FILES:
+    for name in SWEEP_FILES - {"results.sqlite-lock"}:
         path = os.path.join(out_dir, name)
         if os.path.exists(path):
             os.unlink(path)
@@ -365,21 +414,32 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         raise StoreError("run_sweep called while a worker process starts (the script needs "
                          "'if __name__ == \"__main__\":')")
     workers = workers or os.cpu_count() or 1
+    if scheduler is not None:
+        check_scheduler(scheduler)          # before anything is written
+    made_folder = not os.path.exists(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     store_path = os.path.join(out_dir, "results.sqlite")
-    if force:
-        _clear(out_dir)
-    store = ResultStore(store_path, spec, create=not resume)
+    lock = store_lock(store_path)       # before anything is cleared: one sweep per folder
+    try:
+        if force:
+            _clear(out_dir)
+        store = ResultStore(store_path, spec, create=not resume, lock=lock)
+    except BaseException:
+        lock.close()
+        raise
     t0 = time.perf_counter()
     timings = {"writing": 0.0}
+    written = False
     try:
         done = store.done()
         todo = [r for r in spec.runs() if r not in done]
         bar = _progress(len(todo), progress)
 
         def write(rows, bar):
+            nonlocal written
             t = time.perf_counter()
             store.add(rows)
+            written = True
             timings["writing"] += time.perf_counter() - t
             if bar is not None:
                 bar.update(len(rows))
@@ -404,7 +464,20 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         csv_path = os.path.join(out_dir, "results.csv")
         write_atomic(csv_path, store.csv_text(rows))
         write_atomic(os.path.join(out_dir, "summary.json"), dumps(summary))
-    finally:
+    except BaseException:
+        store.close()
+        if not resume and not written and not done:
+            # a new store that received no row: nothing is lost, and nothing is left behind
+            # to block the next run
+            for name in ("results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
+                         "results.sqlite-lock"):
+                path = os.path.join(out_dir, name)
+                if os.path.exists(path):
+                    os.unlink(path)
+            if made_folder and not os.listdir(out_dir):
+                os.rmdir(out_dir)
+        raise
+    else:
         store.close()
     html_path = None
     if html:

@@ -13,13 +13,13 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .._config import ConfigError, build, check, format_value, line_safe, parse_key, set_key
+from .._config import (ConfigError, build, check, format_value, line_safe, parse_key,
+                       read_toml_file, set_key)
 from ..controllers import (
     controller_names,
     is_registered,
@@ -192,16 +192,7 @@ def _axis_values(source, key, spec):
 
 
 def _read(path):
-    try:
-        raw = Path(path).read_bytes()
-        text = raw.decode("utf-8")
-        return tomllib.loads(text), text
-    except FileNotFoundError:
-        raise ConfigError([f"{path}: no such sweep file"]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError([f"{path}: cannot be read ({exc.__class__.__name__})"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError([f"{path}: not valid TOML ({exc})"]) from None
+    return read_toml_file(path, "no such sweep file")
 
 
 def _check_top(source, data):

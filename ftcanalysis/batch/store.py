@@ -12,7 +12,7 @@ import sqlite3
 
 from ..metrics import METRIC_NAMES
 
-__all__ = ["ResultStore", "StoreError", "store_columns"]
+__all__ = ["ResultStore", "StoreError", "store_columns", "store_lock"]
 
 
 class StoreError(Exception):
@@ -57,9 +57,11 @@ class ResultStore:
     spec : SweepSpec
     create : bool
         Start a new store (the file must not exist) instead of opening one to resume.
+    lock : file, optional
+        The store's lock (:func:`store_lock`) when the caller holds it already.
     """
 
-    def __init__(self, path, spec, create):
+    def __init__(self, path, spec, create, lock=None):
         self.path, self.spec = path, spec
         exists = os.path.exists(path)
         if create and exists:
@@ -70,13 +72,25 @@ class ResultStore:
         self._declared = store_columns(spec)
         #: names of the columns, in row order
         self.columns = [name for name, _ in self._declared]
-        self.db = sqlite3.connect(path, isolation_level=None)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=NORMAL")
-        if create:
-            self._create()
-        else:
-            self._check_digest()
+        self._lock = lock or store_lock(path)
+        try:
+            self.db = sqlite3.connect(path, isolation_level=None)
+            try:
+                self.db.execute("PRAGMA journal_mode=WAL")
+                self.db.execute("PRAGMA synchronous=NORMAL")
+                if create:
+                    self._create()
+                else:
+                    self._check_digest()
+            except sqlite3.DatabaseError as exc:
+                self.db.close()
+                raise StoreError(f"{path}: not a results store ({exc})") from None
+            except BaseException:
+                self.db.close()
+                raise
+        except BaseException:
+            self._lock.close()
+            raise
 
     def _create(self):
         cols = ", ".join([f"{_column(name)} {kind}".rstrip() for name, kind in self._declared]
@@ -87,13 +101,21 @@ class ResultStore:
             self.db.execute(f"CREATE TABLE runs ({cols})")
             self.db.executemany("INSERT INTO meta VALUES (?, ?)",
                                 [("digest", self.spec.digest()), ("name", self.spec.name),
-                                 ("sweep", self.spec.text)])
+                                 ("sweep", self.spec.text), *_provenance().items()])
 
     def _check_digest(self):
         try:
             row = self.db.execute("SELECT value FROM meta WHERE key = 'digest'").fetchone()
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"{self.path}: not a results store ({exc})") from None
+        meta = dict(self.db.execute("SELECT key, value FROM meta"))
+        mine = _provenance()
+        if any(meta.get(k) != v for k, v in mine.items()):
+            raise StoreError(f"{self.path}: written by another version of ftcanalysis "
+                             f"({meta.get('version', 'unknown')}, source "
+                             f"{meta.get('source', 'unknown')[:12]}; this is {mine['version']}, "
+                             f"source {mine['source'][:12]}): its rows would mix with this "
+                             "version's; use --force to start again")
         if row is None or row[0] != self.spec.digest():
             raise StoreError(f"{self.path}: made by a different sweep (its file, base or axes "
                              "changed); use --force to start again")
@@ -133,3 +155,26 @@ class ResultStore:
 
     def close(self):
         self.db.close()
+        self._lock.close()
+
+
+def _provenance():
+    """What wrote a store: the package version and the hash of its sources."""
+    from .. import __version__
+    from .._cache import source_hash
+
+    return {"version": __version__, "source": source_hash()}
+
+
+def store_lock(path):
+    """An exclusive lock on ``path``'s sweep (a ``.lock`` file beside it), or StoreError."""
+    import fcntl
+
+    fh = open(path + "-lock", "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise StoreError(f"{path}: in use by another running sweep (wait for it to end, or "
+                         "choose another --out)") from None
+    return fh

@@ -32,13 +32,15 @@ def linear_rho_min(spec, key):
     loops = doc["loops"]
     out = {}
     for c in spec.controllers:
-        if not loops["x"][c]["linear_model"]:
-            continue        # no linear model: no line on the envelope
         # the loops this actuator drives, and the horizontal cascades through its angle
-        values = [loops[ch][c]["rho_min"] for ch, i in ACTUATOR.items() if i == index]
-        values += [loops[h][c]["rho_min_attitude"] for h, angle in DRIVING_ANGLE.items()
-                   if ACTUATOR[angle] == index]
-        out[c] = max(values)
+        entries = [(loops[ch][c], "rho_min") for ch, i in ACTUATOR.items() if i == index]
+        entries += [(loops[h][c], "rho_min_attitude") for h, angle in DRIVING_ANGLE.items()
+                    if ACTUATOR[angle] == index]
+        if not all(e["linear_model"] for e, _ in entries):
+            continue        # no linear model, or not computable: no line on the envelope
+        values = [e[key] for e, key in entries if e[key] is not None]
+        if values:
+            out[c] = max(values)
     return out
 
 
