@@ -28,6 +28,7 @@
    position unlimited, attitude until its ultimate error bound reaches the tilt limit).
 """
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -484,7 +485,12 @@ def linear_analysis(scenario, controllers=None):
                 amps[float(d.omega)] = amps.get(float(d.omega), 0.0) + abs(d.amplitude)
         for name in controllers:
             try:
-                loops_doc[ch][name] = _loop_document(out, ch, name, plant, scenario, freqs, amps)
+                with warnings.catch_warnings():
+                    # overflow in python-control's finite differences of extreme gains: the
+                    # entry says "not computable" when the numbers break
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    loops_doc[ch][name] = _loop_document(out, ch, name, plant, scenario, freqs,
+                                                         amps)
             except _NOT_COMPUTABLE as exc:
                 # a valid but numerically extreme scenario (a mass of 1e-12 kg, gains of
                 # 1e308): the entry says so instead of the analysis failing
