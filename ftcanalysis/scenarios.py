@@ -182,6 +182,10 @@ def parse_overrides(items, source="--set"):
     return parsed
 
 
+#: Most disturbance entries of a scenario (each is a term of every step of the kernel).
+MAX_DISTURBANCES = 1000
+
+
 def _read_toml(path):
     return read_toml_file(path, "no such file or built-in scenario"
                           + _closest_builtin(str(path)))[0]
@@ -207,6 +211,10 @@ def _scenario_dict(name_or_path, seen=()):
     source = str(path)
     base_name = data.pop("base", "paper-nominal")
     data.setdefault("name", path.stem)      # a file without a name is named after itself
+    count = len(data.get("disturbances", ())) if isinstance(data.get("disturbances"), list) else 0
+    if count > MAX_DISTURBANCES:            # before each entry is validated
+        raise ConfigError([f"{source}: disturbances: {count} entries; at most "
+                           f"{MAX_DISTURBANCES}"])
     problems = [f"{source}: {k}: {m}" for k, m in check(Scenario, data)]
     if not isinstance(base_name, str):
         problems.append(f"{source}: base: must be a string (got {format_value(base_name)})")

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._config import ConfigError
 from ._output import write_atomic
 from .controllers import get_controller
 from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
@@ -115,15 +116,20 @@ class SimResult:
     def to_csv(self, path, i=0):
         """Write run ``i``'s traces to ``path`` atomically (empty cells where a value is NaN)."""
         data = self.trace(i)
-        columns = []
-        for name in self.trace_names:
-            values = np.asarray(data[name], dtype=np.float64)
-            cells = [repr(v) for v in values.tolist()]      # shortest round-trip form
-            for k in np.flatnonzero(~np.isfinite(values)):
-                cells[k] = ""
-            columns.append(cells)
-        lines = [",".join(self.trace_names)] + [",".join(row) for row in zip(*columns)]
-        write_atomic(path, "\n".join(lines) + "\n")
+        values = np.column_stack([np.asarray(data[n], dtype=np.float64)
+                                  for n in self.trace_names])
+
+        def blocks(rows=20_000):
+            # streamed a block of rows at a time: the text is never whole in memory
+            yield ",".join(self.trace_names) + "\n"
+            for start in range(0, len(values), rows):
+                block = values[start:start + rows]
+                cells = [[repr(v) for v in col.tolist()] for col in block.T]  # shortest form
+                for j, k in zip(*np.nonzero(~np.isfinite(block.T))):
+                    cells[j][k] = ""
+                yield "".join(",".join(row) + "\n" for row in zip(*cells))
+
+        write_atomic(path, blocks())
 
     def subset(self, runs):
         """The result of the runs ``runs`` (indices) only."""
@@ -248,6 +254,16 @@ def _run_calls(calls):
             f.result()
 
 
+#: Largest memory the traces of one batch may take (bytes).
+TRACE_BUDGET = 2 * 2**30
+
+
+def _every_for(n, n_steps, names):
+    """The smallest trace_every whose traces fit :data:`TRACE_BUDGET`."""
+    rows = TRACE_BUDGET // (8 * n * len(names))
+    return max(1, -(-int(n_steps.max()) // max(1, rows - 1)))
+
+
 def simulate(scenarios, controller, traces=None, trace_every=10):
     """Simulate a batch of scenarios, each with a controller.
 
@@ -270,7 +286,8 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     Raises
     ------
     ConfigError
-        For an unknown controller name (with the closest registered one).
+        For an unknown controller name (with the closest registered one), or traces larger
+        than :data:`TRACE_BUDGET`.
     """
     scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     n = len(scenarios)
@@ -288,6 +305,12 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     column = {c: j for j, c in enumerate(names)}
     n_steps = np.array([s.n_steps for s in scenarios], dtype=np.int64)
     n_rows = int(n_steps.max()) // trace_every + 1 if traces and n else 0
+    size = n * n_rows * len(names) * 8
+    if size > TRACE_BUDGET:
+        raise ConfigError([f"traces: {n} runs x {n_rows} rows x {len(names)} columns would take "
+                           f"{size / 2**30:.1f} GiB (at most {TRACE_BUDGET / 2**30:g} GiB); "
+                           f"record fewer rows (--trace-every {_every_for(n, n_steps, names)} "
+                           "or more) or a shorter run"])
     trace = np.full((n, n_rows, len(names)), np.nan)
     acc = np.zeros((n, N_ACC))
     status = np.zeros(n, dtype=np.int64)

@@ -396,3 +396,54 @@ def test_bad_dask_schedulers_end_in_one_line_and_leave_nothing(tmp_path, capsys)
     finally:
         stop.set()
         listener.close()
+
+
+@pytest.mark.parametrize("text,message", [
+    ('[axes]\n"faults.rho[0]" = { linspace = [0.1, 1, 1000] }\n'
+     '"faults.rho[1]" = { linspace = [0.1, 1, 1000] }\n'
+     '"faults.rho[2]" = { linspace = [0.1, 1, 1000] }\n',
+     "axes: 3000000000 runs; at most 5000000 (1000000000 cases x 1 seeds x 3 controllers)"),
+    ('samples = 1000000000\n[axes]\n"faults.rho[0]" = [0.5, 1.0]\n',
+     "samples: 3000000000 runs; at most 5000000"),
+    ('[axes]\n"faults.rho[0]" = { linspace = [0.1, 1, 1e12] }\n',
+     "axes.faults.rho[0].linspace: count 1000000000000: at most 5000000 values"),
+])
+def test_sweep_sizes_are_checked_before_anything_is_built(tmp_path, capsys, text, message):
+    """The cap is checked on the axes' lengths, before cases are built or values validated:
+    each of these ends at once (they used to build 1e9 cases or allocate 7 TiB)."""
+    import resource
+
+    path = tmp_path / "big.toml"
+    path.write_text('name = "big"\nbase = "paper-nominal"\n' + text)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    err = _one_error_line(capsys, main(["sweep", str(path), "--out", str(tmp_path / "o")]))
+    assert err == [f"{path}: {message}"] or err[0].startswith(f"{path}: {message}")
+    grown_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    assert grown_kib < 200 * 1024 and not (tmp_path / "o").exists()
+
+
+def test_many_disturbances_and_huge_traces_are_refused_before_allocation(tmp_path, capsys):
+    many = tmp_path / "many.toml"
+    many.write_text('name = "m"\n' + '[[disturbances]]\nchannel = "x"\nkind = "sine"\n'
+                    'amplitude = 0.1\nomega = 1.0\n' * 1001)
+    err = _one_error_line(capsys, main(["simulate", "--scenario", str(many), "--controller",
+                                        "pid"]))
+    assert err == [f"{many}: disturbances: 1001 entries; at most 1000"]
+    out = tmp_path / "t"
+    err = _one_error_line(capsys, main(["simulate", "--scenario", "paper-nominal",
+                                        "--controller", "pid", "--set", "duration=20000",
+                                        "--trace-every", "1", "--out", str(out)]))
+    assert err[0].startswith("traces: 1 runs x 20000001 rows x ") and "GiB" in err[0]
+    assert "--trace-every " in err[0] and not out.exists()
+
+
+def test_traces_csv_is_streamed_in_blocks(tmp_path):
+    """The CSV is written a block of rows at a time (same bytes as one string)."""
+    from ftcanalysis.simulator import simulate
+
+    r = simulate(load_scenario("paper-nominal", ["duration=50.0"]), "pid", traces=True,
+                 trace_every=1)
+    r.to_csv(tmp_path / "a.csv")
+    lines = (tmp_path / "a.csv").read_text().splitlines()
+    assert len(lines) == 50_002 and lines[0].split(",")[0] == "t"
+    assert lines[20_001].split(",")[0] == "20.0" and lines[-1].split(",")[0] == "50.0"

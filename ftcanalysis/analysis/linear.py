@@ -85,8 +85,6 @@ def linearize_hover(vehicle):
     Named ``hover``, with the plant's signal names: inputs u1..u4, d1..d6; states and outputs
     x .. yaw_rate.
     """
-    import warnings
-
     ueq = np.zeros(10)
     ueq[0] = vehicle.mass * vehicle.g
     with warnings.catch_warnings():
@@ -267,7 +265,6 @@ def loop_margins(L, plant=None, ctrl=None):
     """
     import contextlib
     import io
-    import warnings
 
     ct = _ct()
     if not all(np.all(np.isfinite(np.asarray(m))) for m in (L.A, L.B, L.C, L.D)):

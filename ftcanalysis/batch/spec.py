@@ -180,6 +180,9 @@ def _axis_values(source, key, spec):
                 raise ConfigError([_problem(source, f"{where}.logspace",
                                             "start and stop must be > 0")])
             n = int(args[2])
+            if n > MAX_RUNS:
+                raise ConfigError([_problem(source, f"{where}.{form}", f"count {n}: at most "
+                                            f"{MAX_RUNS} values")])
             grid = (np.linspace(args[0], args[1], n) if form == "linspace"
                     else np.geomspace(args[0], args[1], n))
             values = [float(v) for v in grid]
@@ -188,6 +191,8 @@ def _axis_values(source, key, spec):
                                     f"(got {format_value(spec)})")])
     if not values:
         raise ConfigError([_problem(source, where, "axis is empty")])
+    if len(values) > MAX_RUNS:
+        raise ConfigError([_problem(source, where, f"{len(values)} values: at most {MAX_RUNS}")])
     return tuple(values)
 
 
@@ -341,7 +346,25 @@ def load_sweep(path):
         except ConfigError as exc:
             problems += exc.problems
             continue
-        for value in values:          # each value on its own against the base
+        axes.append((key, values))
+    problems += _overlapping_axes(source, axes)
+    if problems:
+        raise ConfigError(problems)
+
+    n_cases = math.prod(len(v) for _, v in axes)
+    seeds = data.get("seeds", 1)
+    # the size first, from the axes' lengths: nothing is built or validated for a sweep that
+    # is too large
+    total = data.get("samples", n_cases) * seeds * len(controllers)
+    if total > MAX_RUNS:
+        what = (f"{data['samples']} samples" if "samples" in data else f"{n_cases} cases")
+        raise ConfigError([_problem(source, "samples" if "samples" in data else "axes",
+                                    f"{total} runs; at most {MAX_RUNS} ({what} x {seeds} "
+                                    f"seeds x {len(controllers)} controllers)")])
+    for key, values in axes:
+        tokens = parse_key(key)
+        distinct = {json.dumps(v, sort_keys=True, default=str): v for v in values}
+        for value in distinct.values():       # each distinct value on its own against the base
             trial = copy.deepcopy(base)
             try:
                 set_key(trial, tokens, value)
@@ -353,24 +376,14 @@ def load_sweep(path):
                 k, m = found[0]
                 problems.append(_problem(source, f"axes.{key}", f"{k}: {m}"))
                 break
-        axes.append((key, values))
-    problems += _overlapping_axes(source, axes)
     if problems:
         raise ConfigError(problems)
-
-    n_cases = math.prod(len(v) for _, v in axes)
     if "samples" in data:
         rng = np.random.default_rng(data.get("sample_seed", 0))
         cases = tuple(tuple(vals[int(rng.integers(len(vals)))] for _, vals in axes)
                       for _ in range(data["samples"]))
     else:
         cases = tuple(itertools.product(*(v for _, v in axes)))
-    seeds = data.get("seeds", 1)
-    total = len(cases) * seeds * len(controllers)
-    if total > MAX_RUNS:
-        raise ConfigError([_problem(source, "axes", f"{total} runs; at most {MAX_RUNS} "
-                                    f"({n_cases} cases x {seeds} seeds x "
-                                    f"{len(controllers)} controllers)")])
     spec = SweepSpec(name=data["name"], description=data.get("description", ""),
                      source=source, base=base, axes=tuple(axes), controllers=tuple(controllers),
                      seeds=seeds, seed=data.get("seed", 0),
