@@ -6,8 +6,10 @@
 * Files are written atomically (a temporary file in the same folder, then ``os.replace``): an
   interrupted write leaves the previous complete file or none.
 * A command's output folder may hold nothing but that command's own outputs (and the temporary
-  files of an interrupted write); anything else needs ``--force``, which still only writes the
-  command's own file names and never deletes other files.
+  files of an interrupted write), and an existing one must carry the toolkit's marker
+  (:data:`MARKER`, written with the outputs); anything else needs ``--force``, which still only
+  writes the command's own file names and never deletes other files. Outputs replace symbolic
+  links of their names (``os.replace``), never write through them.
 """
 
 import json
@@ -17,9 +19,12 @@ import tempfile
 
 from ._config import ConfigError
 
-__all__ = ["plain", "dumps", "write_atomic", "write_json", "check_out_dir", "REPORT_FILES",
+__all__ = ["plain", "dumps", "write_atomic", "write_json", "write_marker", "check_out_dir",
+           "MARKER", "REPORT_FILES",
            "SIMULATE_FILES", "SWEEP_FILES"]
 
+#: The file the toolkit writes into every output folder: a folder is "ours" only if it has it.
+MARKER = ".ftcanalysis.json"
 REPORT_FILES = frozenset({"index.html", "metrics.json", "data"})
 SIMULATE_FILES = frozenset({"traces.csv", "metrics.json"})
 SWEEP_FILES = frozenset({"results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
@@ -67,6 +72,15 @@ def write_atomic(path, text):
         raise
 
 
+def write_marker(folder, command):
+    """Mark ``folder`` as an output folder of ``command`` (see :func:`check_out_dir`)."""
+    from . import __version__
+
+    os.makedirs(folder, exist_ok=True)
+    write_atomic(os.path.join(folder, MARKER), dumps({
+        "written_by": "ftcanalysis", "version": __version__, "command": command}))
+
+
 def write_json(path, doc):
     """Write a JSON document atomically (strict JSON, sorted keys, two-space indent)."""
     write_atomic(path, dumps(doc))
@@ -84,7 +98,13 @@ def check_out_dir(path, own, force, flag="--out"):
         return
     if not os.path.isdir(path):
         raise ConfigError([f"{path}: {flag}: exists and is not a folder"])
-    foreign = sorted(e for e in os.listdir(path) if e not in own and not e.startswith(".tmp-"))
+    entries = [e for e in os.listdir(path) if e != MARKER]
+    if entries and not os.path.isfile(os.path.join(path, MARKER)) and not force:
+        # files with our names are ours only where we left our marker
+        shown = ", ".join(sorted(entries)[:3]) + (", ..." if len(entries) > 3 else "")
+        raise ConfigError([f"{path}: {flag}: holds files that ftcanalysis did not write there "
+                           f"({shown}); use --force to write there anyway"])
+    foreign = sorted(e for e in entries if e not in own and not e.startswith(".tmp-"))
     if foreign and not force:
         shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
         raise ConfigError([f"{path}: {flag}: holds files that are not this command's output "

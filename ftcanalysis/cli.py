@@ -323,7 +323,7 @@ def _cmd_controllers(args):
 
 
 def _cmd_simulate(args):
-    from ._output import write_json
+    from ._output import write_json, write_marker
     from .scenarios import ConfigError, load_scenario
     from .simulator import simulate
 
@@ -347,6 +347,7 @@ def _cmd_simulate(args):
         import os
 
         try:
+            write_marker(args.out, "ftc simulate")
             result.to_csv(os.path.join(args.out, "traces.csv"))
             write_json(os.path.join(args.out, "metrics.json"), doc)
         except OSError as exc:

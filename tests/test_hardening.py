@@ -308,6 +308,7 @@ def test_random_bytes_as_the_store_with_resume(tmp_path, capsys):
     sweep.write_text(SWEEP)
     out = tmp_path / "out"
     out.mkdir()
+    (out / ".ftcanalysis.json").write_text("{}")      # a folder the toolkit wrote
     (out / "results.sqlite").write_bytes(np.random.default_rng(0).bytes(4096))
     err = _one_error_line(capsys, main(["sweep", str(sweep), "--out", str(out), "--resume"]))
     assert err[0].startswith(f"{out / 'results.sqlite'}: not a results store")
@@ -447,3 +448,47 @@ def test_traces_csv_is_streamed_in_blocks(tmp_path):
     lines = (tmp_path / "a.csv").read_text().splitlines()
     assert len(lines) == 50_002 and lines[0].split(",")[0] == "t"
     assert lines[20_001].split(",")[0] == "20.0" and lines[-1].split(",")[0] == "50.0"
+
+
+def test_an_existing_folder_is_ours_only_with_the_marker(tmp_path, capsys):
+    """A folder holding only an index.html that the toolkit did not write is not overwritten
+    without --force; a folder the toolkit wrote (with its marker) is."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "index.html").write_text("<p>my own page</p>")
+    err = _one_error_line(capsys, main(["report", "--scenario", "paper-nominal", "--set",
+                                        "duration=1.0", "--out", str(mine)]))
+    assert "did not write there (index.html)" in err[0] and "--force" in err[0]
+    assert (mine / "index.html").read_text() == "<p>my own page</p>"
+    out = tmp_path / "ours"
+    args = ["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
+            "duration=1.0", "--out", str(out)]
+    assert main(args) == 0 and (out / ".ftcanalysis.json").is_file()
+    assert json.loads((out / ".ftcanalysis.json").read_text())["command"] == "ftc simulate"
+    assert main(args) == 0                                    # ours: written again
+
+
+def test_report_keeps_files_it_did_not_write(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["report", "--scenario", "paper-nominal", "--set", "duration=1.0", "--out",
+            str(out), "-q"]
+    assert main(args) == 0
+    (out / ".tmp-notes.txt").write_text("mine")
+    assert main(args) == 0
+    assert (out / ".tmp-notes.txt").read_text() == "mine"
+
+
+def test_a_store_symlink_is_replaced_not_followed(tmp_path, capsys):
+    """A dangling results.sqlite link would have put the store at its target."""
+    sweep = tmp_path / "h.toml"
+    sweep.write_text(SWEEP)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".ftcanalysis.json").write_text("{}")
+    target = tmp_path / "elsewhere.sqlite"
+    os.symlink(target, out / "results.sqlite")
+    err = _one_error_line(capsys, main(["sweep", str(sweep), "--out", str(out), "--resume"]))
+    assert "is a symbolic link" in err[0]
+    assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
+    assert not target.exists() and not os.path.islink(out / "results.sqlite")
+    assert (out / "results.sqlite").is_file()

@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass
 
 from .._config import build
-from .._output import SWEEP_FILES, dumps, write_atomic
+from .._output import MARKER, SWEEP_FILES, dumps, write_atomic, write_marker
 from ..controllers import plugin_paths
 from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
@@ -419,11 +419,18 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
     made_folder = not os.path.exists(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     store_path = os.path.join(out_dir, "results.sqlite")
+    if os.path.islink(store_path):
+        # the store is never opened through a link (it would be written where the link points)
+        if resume:
+            raise StoreError(f"{store_path}: is a symbolic link; a store is never resumed "
+                             "through one")
+        os.unlink(store_path)
     lock = store_lock(store_path)       # before anything is cleared: one sweep per folder
     try:
         if force:
             _clear(out_dir)
         store = ResultStore(store_path, spec, create=not resume, lock=lock)
+        write_marker(out_dir, "ftc sweep")
     except BaseException:
         lock.close()
         raise
@@ -470,7 +477,7 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
             # a new store that received no row: nothing is lost, and nothing is left behind
             # to block the next run
             for name in ("results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
-                         "results.sqlite-lock"):
+                         "results.sqlite-lock", MARKER):
                 path = os.path.join(out_dir, name)
                 if os.path.exists(path):
                     os.unlink(path)

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import __version__
 from .._config import to_toml
-from .._output import dumps, plain, write_atomic
+from .._output import dumps, plain, write_atomic, write_marker
 from . import findings, paper
 from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .plots import bode_figures, scenario_figures
@@ -407,8 +407,7 @@ def render_report(study, out_dir, progress=None):
         for k, path in enumerate(files["traces"][i]):
             study.results[i].to_csv(os.path.join(out_dir, path), k)
     timings = {**timings, "rendering": t2 - t1, "writing data": time.perf_counter() - t2}
-    for stale in Path(out_dir).glob(".tmp-*"):     # left by a run that was killed mid-write
-        stale.unlink(missing_ok=True)
+    write_marker(out_dir, "ftc report")
     metrics_path = os.path.join(out_dir, "metrics.json")
     index_path = os.path.join(out_dir, "index.html")
     write_atomic(metrics_path, dumps(metrics_document(study, claims)))
