@@ -492,3 +492,14 @@ def test_a_store_symlink_is_replaced_not_followed(tmp_path, capsys):
     assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
     assert not target.exists() and not os.path.islink(out / "results.sqlite")
     assert (out / "results.sqlite").is_file()
+
+
+def test_text_axis_values_are_not_mathtext(tmp_path, capsys):
+    """A description axis value "$\\frac{a$" used to stop the sweep page after the runs (a
+    matplotlib mathtext parse error); it is drawn as text."""
+    sweep = tmp_path / "d.toml"
+    sweep.write_text('name = "d"\nbase = "paper-nominal"\ncontrollers = ["pid"]\n[set]\n'
+                     'duration = 1.0\n[axes]\ndescription = ["$\\\\frac{a$", "plain"]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
+    assert "frac{a" in (out / "index.html").read_text()

@@ -70,6 +70,14 @@ def envelope_sentences(spec, summary):
     return out
 
 
+def _label(value):
+    """A tick label of an axis value: numbers to 3 digits, text as text (a '$' would start
+    matplotlib's mathtext, and a user's "$\\frac{a$" would stop the page)."""
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value).replace("$", r"\$")
+
+
 def _ecdf_figure(spec, rows, columns):
     """ECDF of the position RMSE of the runs that did not diverge, per controller (and per
     case when there are at most six)."""
@@ -134,7 +142,7 @@ def _figures(spec, summary, rows=None, columns=None):
             ax[0, 1].set(xlabel=axis["key"], ylabel="median position RMSE [m]", yscale="log")
             if not numeric:
                 for a in ax[0]:
-                    a.set_xticks(x, [str(v) for v in values])
+                    a.set_xticks(x, [_label(v) for v in values])
             ax[0, 0].legend(loc="best")
             ax[0, 1].legend(loc="best")
             note = " Dotted: the linear layer's rho_min." if rho else ""
@@ -149,10 +157,8 @@ def _figures(spec, summary, rows=None, columns=None):
                 data = np.array(grid["failure_fraction"][c], dtype=float)
                 im = ax[0, j].imshow(data, origin="lower", aspect="auto", vmin=0, vmax=1,
                                      cmap="RdYlGn_r")
-                ax[0, j].set_xticks(range(len(v1)), [f"{v:.3g}" if isinstance(v, float)
-                                                     else str(v) for v in v1], rotation=90)
-                ax[0, j].set_yticks(range(len(v0)), [f"{v:.3g}" if isinstance(v, float)
-                                                     else str(v) for v in v0])
+                ax[0, j].set_xticks(range(len(v1)), [_label(v) for v in v1], rotation=90)
+                ax[0, j].set_yticks(range(len(v0)), [_label(v) for v in v0])
                 ax[0, j].set(title=c, xlabel=grid["keys"][1],
                              ylabel=grid["keys"][0] if j == 0 else "")
                 ax[0, j].grid(False)
