@@ -239,19 +239,38 @@ def _run_calls(calls):
     tasks = [(kernel, a, min(m, a + size), per_run, shared, outputs)
              for kernel, m, per_run, shared, outputs in calls for a in range(0, m, size)]
 
-    def run(task):
-        kernel, a, b, per_run, shared, outputs = task
-        kernel(*(v[a:b] for v in per_run), *shared, *(v[a:b] for v in outputs))
+    import queue
+    import threading
 
-    if threads == 1 or len(tasks) == 1:
-        for task in tasks:
-            run(task)
-        return
-    from concurrent.futures import ThreadPoolExecutor
+    work = queue.SimpleQueue()
+    for task in tasks:
+        work.put(task)
+    failures = []
 
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        for f in [pool.submit(run, task) for task in tasks]:
-            f.result()
+    def worker():
+        while True:
+            try:
+                kernel, a, b, per_run, shared, outputs = work.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                kernel(*(v[a:b] for v in per_run), *shared, *(v[a:b] for v in outputs))
+            except BaseException as exc:        # re-raised in the calling thread
+                failures.append(exc)
+                return
+
+    # The compiled kernels run in daemon threads while this thread waits in short steps, so
+    # that SIGINT and SIGTERM are handled within a fraction of a second even during one long
+    # run (a kernel cannot be stopped, but the process can leave it behind and exit).
+    pool = [threading.Thread(target=worker, daemon=True, name="ftc-kernel")
+            for _ in range(min(threads, len(tasks)))]
+    for t in pool:
+        t.start()
+    for t in pool:
+        while t.is_alive():
+            t.join(0.1)
+    if failures:
+        raise failures[0]
 
 
 #: Largest memory the traces of one batch may take (bytes).

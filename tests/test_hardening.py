@@ -503,3 +503,31 @@ def test_text_axis_values_are_not_mathtext(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
     assert "frac{a" in (out / "index.html").read_text()
+
+
+def _cpu_seconds(pid):
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_long_compiled_run_stops_on_a_signal(sig):
+    """SIGINT and SIGTERM stop one long compiled run (a 20,000 s flight, about 15 s of kernel)
+    within 3 s with exit code 130. The signal is sent once the process has spent 2.5 s of CPU
+    (import and kernel loading take about 1 s with the cache warm): the kernel is running."""
+    cmd = [sys.executable, str(ROOT / "cli.py"), "simulate", "--scenario", "paper-nominal",
+           "--controller", "ndo-smc"]
+    subprocess.run(cmd + ["--set", "duration=1.0"], cwd=ROOT, check=True, capture_output=True)
+    proc = subprocess.Popen(cmd + ["--set", "duration=20000"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 60
+        while proc.poll() is None and _cpu_seconds(proc.pid) < 2.5 and time.time() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before the signal"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=3)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "interrupted" in err
