@@ -19,7 +19,8 @@ import tempfile
 
 from ._config import ConfigError
 
-__all__ = ["plain", "dumps", "write_atomic", "write_json", "write_marker", "check_out_dir",
+__all__ = ["plain", "dumps", "write_atomic", "write_together", "write_json", "write_marker",
+           "check_out_dir",
            "MARKER", "REPORT_FILES",
            "SIMULATE_FILES", "SWEEP_FILES"]
 
@@ -69,6 +70,29 @@ def write_atomic(path, text):
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        raise
+
+
+def write_together(files):
+    """Write ``{path: text}`` so that they change together: every temporary file is complete
+    before the first is moved into place (a failure leaves all the previous files)."""
+    temps = []
+    try:
+        for path, text in files.items():
+            folder = os.path.dirname(os.path.abspath(path))
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+            temps.append((tmp, path))
+            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(text)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+        for tmp, path in temps:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in temps:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
         raise
 
 

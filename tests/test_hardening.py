@@ -531,3 +531,54 @@ def test_a_long_compiled_run_stops_on_a_signal(sig):
     finally:
         proc.kill()
     assert proc.returncode == 130 and "interrupted" in err
+
+
+def _file_limit(limit):
+    """preexec_fn: files larger than ``limit`` bytes cannot be written (EFBIG, as on a full
+    disk) instead of the process being killed by SIGXFSZ."""
+    import resource
+
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return apply
+
+
+@pytest.mark.slow
+def test_a_full_disk_is_one_line_and_the_store_stays_resumable(tmp_path):
+    sweep = tmp_path / "df.toml"
+    sweep.write_text('name = "df"\nbase = "paper-fault-accel"\nseeds = 2\n[set]\n'
+                     'duration = 1.0\n[axes]\n"faults.rho[1]" = { linspace = [0.1, 1.0, 20] }\n')
+    cmd = [sys.executable, str(ROOT / "cli.py"), "sweep", str(sweep), "--executor", "local",
+           "-q", "--chunk-size", "8"]
+    ref = tmp_path / "ref"
+    subprocess.run(cmd + ["--out", str(ref)], check=True, capture_output=True)   # warm cache
+    out = tmp_path / "out"
+    p = subprocess.run(cmd + ["--out", str(out)], preexec_fn=_file_limit(64 * 1024),
+                       capture_output=True, text=True)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1, p.stderr
+    assert lines[0].startswith(f"{out / 'results.sqlite'}: cannot write the results (")
+    assert "rollback" not in lines[0]
+    again = subprocess.run(cmd + ["--out", str(out), "--resume"], capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    rows = [sorted(sqlite3.connect(d / "results.sqlite").execute("SELECT * FROM runs"))
+            for d in (ref, out)]
+    assert rows[0] == rows[1] and len(rows[0]) == 120
+
+
+@pytest.mark.slow
+def test_a_report_that_cannot_finish_leaves_the_previous_pair(tmp_path):
+    """index.html (about 0.6 MB here) cannot be written under a 0.3 MB file limit, metrics.json
+    (about 45 kB) can: neither is replaced, so the page and its numbers still match."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, str(ROOT / "cli.py"), "report", "--scenario", "paper-fault", "--set",
+           "duration=1.0", "--out", str(out), "-q"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    before = {n: (out / n).read_bytes() for n in ("index.html", "metrics.json")}
+    p = subprocess.run(cmd + ["--set", "seed=7", "--set", "faults.rho[1]=0.9"],
+                       preexec_fn=_file_limit(300 * 1024), capture_output=True, text=True)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert {n: (out / n).read_bytes() for n in before} == before
+    assert not list(out.glob(".tmp-*"))

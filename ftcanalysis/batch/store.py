@@ -127,13 +127,28 @@ class ResultStore:
     def add(self, rows):
         """Commit a chunk of rows (tuples in :attr:`columns` order) in one transaction."""
         marks = ", ".join("?" * len(self.columns))
-        self.db.execute("BEGIN IMMEDIATE")
         try:
-            self.db.executemany(f"INSERT INTO runs VALUES ({marks})", rows)
-            self.db.execute("COMMIT")
-        except BaseException:
-            self.db.execute("ROLLBACK")
-            raise
+            self.db.execute("BEGIN IMMEDIATE")
+            try:
+                self.db.executemany(f"INSERT INTO runs VALUES ({marks})", rows)
+                self.db.execute("COMMIT")
+            except BaseException:
+                self._rollback()
+                raise
+        except sqlite3.IntegrityError as exc:
+            raise StoreError(f"{self.path}: a run is stored twice ({exc})") from None
+        except sqlite3.Error as exc:
+            # disk full, I/O error, a lost file: the cause, not a failed rollback, is what the
+            # user needs; the store keeps every committed chunk
+            raise StoreError(f"{self.path}: cannot write the results ({exc}); the store keeps "
+                             "every finished chunk (--resume continues)") from None
+
+    def _rollback(self):
+        try:
+            if self.db.in_transaction:
+                self.db.execute("ROLLBACK")
+        except sqlite3.Error:
+            pass            # SQLite rolled back by itself (e.g. on a full disk)
 
     def rows(self):
         """Every row, in (case, seed, controller order of the sweep) order, as tuples."""

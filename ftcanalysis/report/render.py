@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import __version__
 from .._config import to_toml
-from .._output import dumps, plain, write_atomic, write_marker
+from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper
 from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .plots import bode_figures, scenario_figures
@@ -410,6 +410,6 @@ def render_report(study, out_dir, progress=None):
     write_marker(out_dir, "ftc report")
     metrics_path = os.path.join(out_dir, "metrics.json")
     index_path = os.path.join(out_dir, "index.html")
-    write_atomic(metrics_path, dumps(metrics_document(study, claims)))
-    write_atomic(index_path, html)
+    # the page and its numbers as a pair: both new or both the previous ones
+    write_together({metrics_path: dumps(metrics_document(study, claims)), index_path: html})
     return {"index": index_path, "metrics": metrics_path, "timings": timings, "claims": claims}
