@@ -166,6 +166,51 @@ def test_a_killed_worker_loses_no_runs(tmp_path):
     assert table(out) == table(ref_out)
 
 
+def _alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_workers_die_with_a_killed_sweep(tmp_path):
+    """kill -9 of a process-pool sweep takes its workers with it, even in the middle of a long
+    chunk (they used to finish it, re-parented, holding the caller's pipes). The chunks here
+    are 30 runs of 2,000 s flights (tens of seconds each); the parent is killed once both
+    workers have spent 1.5 s of CPU on them, and they must be gone within 5 s."""
+    path = write(tmp_path, SMALL.format(duration=2000.0, n=5))
+    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "sweep", str(path), "--out",
+                             str(tmp_path / "out"), "--executor", "process", "--workers", "2",
+                             "--chunk-size", "30", "-q"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    kids = []
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        kids = _children(proc.pid)
+        if len(kids) >= 2 and all(_cpu(k) > 1.5 for k in kids):
+            break
+        time.sleep(0.05)
+    assert len(kids) >= 2 and proc.poll() is None, "no busy worker processes seen"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 5
+    while time.time() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.05)
+    alive = [k for k in kids if _alive(k)]
+    for k in alive:
+        os.kill(k, signal.SIGKILL)
+    assert not alive
+
+
+def _cpu(pid):
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 BAD = {
     "unknown top-level key": ('name = "b"\ncontroller = ["pid"]\n', "b.toml: controller: "
                               "unknown key; did you mean 'controllers'?"),

@@ -201,8 +201,26 @@ def _run_local(spec, chunks, write, bar, plugins):
 _WORKER = {}      # in a pool worker only: the queue its chunks report finished runs to
 
 
-def _worker_init(queue):
+def _worker_init(queue, parent):
+    """Set up a pool worker: its progress queue, and death with its parent (``kill -9`` of a
+    sweep must not leave workers, and through them the resource tracker, running)."""
     _WORKER["progress"] = queue
+    _die_with_parent(parent)
+
+
+def _die_with_parent(parent):
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL))     # PR_SET_PDEATHSIG: killed with the parent
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:                       # the parent died before that took effect
+        os._exit(1)
 
 
 def _worker_chunk(base, axis_keys, items, plugins):
@@ -247,7 +265,7 @@ def _process_loop(spec, chunks, write, workers, plugins, context, queue):
     attempts = [0] * len(chunks)
     while pending:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                   initializer=_worker_init, initargs=(queue,))
+                                   initializer=_worker_init, initargs=(queue, os.getpid()))
         futures = {}
         try:
             for k in pending:
