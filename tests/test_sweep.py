@@ -479,3 +479,28 @@ def test_dask_worker_killed_mid_sweep_recomputes_nothing_stored(tmp_path, refere
         for p in procs:
             p.kill()
             p.wait()
+
+
+@pytest.mark.slow
+def test_ctrl_c_under_the_dask_executor_is_one_line(tmp_path):
+    """SIGINT to the whole process group (what Ctrl-C does) once rows are stored: exit 130 and
+    one line (besides the dashboard address when bokeh is installed), no worker tracebacks."""
+    pytest.importorskip("distributed")
+    path = write(tmp_path, SMALL.format(duration=40.0, n=20))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "sweep", str(path), "--out",
+                             str(out), "--executor", "dask", "--workers", "2", "-q",
+                             "--chunk-size", "2"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None and _rows(out) < 4:
+            time.sleep(0.05)
+        assert proc.poll() is None and _rows(out) >= 4, "the sweep did not run"
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    lines = [ln for ln in err.strip().splitlines() if "dask dashboard at" not in ln]
+    assert proc.returncode == 130 and len(lines) == 1, err
+    assert "interrupted" in lines[0] and "Traceback" not in err

@@ -365,8 +365,18 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
     if scheduler:
         client = _connect(scheduler)
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0" if dashboard else None, silence_logs=40)
+        import signal
+
+        # the cluster's processes ignore SIGINT: Ctrl-C reaches this process alone, which
+        # closes the cluster in order (workers first), instead of every worker printing its
+        # traceback of a scheduler that vanished
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0" if dashboard else None,
+                                   silence_logs=50)
+        finally:
+            signal.signal(signal.SIGINT, previous)
         client = Client(cluster)
     try:
         if dashboard and client.dashboard_link:
