@@ -3,7 +3,9 @@
 Targets and examples per CI run (derandomised, so every CI run tries the same examples):
 scenario files (random mutations of valid ones) through ``ftc simulate``: 300; random TOML
 documents: 200; random text: 150; ``--set`` values: 300; sweep files: 150; scenario mutations
-through ``ftc check``: 60 and ``ftc linear``: 25.
+through ``ftc check``: 60 and ``ftc linear``: 25; sweep axes with overlapping keys: 60; sweep sizes
+around the cap: 30; nesting depth up to 3000: 20; numeric extremes through ``ftc linear``: 25;
+hostile strings into the terminal, results.csv and the sweep page: 25.
 """
 
 import copy
@@ -201,3 +203,133 @@ def test_mutated_scenarios_through_linear(capsys, doc):
 def test_nan_and_infinity_never_reach_json(capsys):
     code, out, _ = run_cli(capsys, ["linear", "--scenario", "paper-fault", "--json"])
     assert code == 0 and "Infinity" not in out and "NaN" not in out
+
+
+# --- issue 15: overlapping axes, sizes at the limits, nesting, extremes, hostile strings -----
+
+_KEY_FORMS = {("faults", "rho"): ["faults.rho"], ("faults", "bias"): ["faults.bias"]}
+for _i in range(4):
+    _KEY_FORMS[("faults", "rho", _i)] = [f"faults.rho[{_i}]", f"faults.rho[0{_i}]",
+                                         f"faults.rho[00{_i}]"]
+    _KEY_FORMS[("faults", "bias", _i)] = [f"faults.bias[{_i}]", f"faults.bias[0{_i}]"]
+_VALUES = {2: [[0.9, 0.9, 0.9, 0.9], [1.0, 1.0, 1.0, 1.0]], 3: [0.8, 1.0]}
+
+
+@fuzz_settings(60)
+@given(picks=st.lists(st.sampled_from(sorted(_KEY_FORMS)), min_size=2, max_size=3),
+       forms=st.lists(st.integers(0, 2), min_size=3, max_size=3))
+def test_overlapping_axes_are_always_refused(tmp_path_factory, picks, forms):
+    """Any two axes that set the same value (after normalising indices, or one inside the
+    other) are refused naming both; disjoint ones are accepted."""
+    keys = [_KEY_FORMS[p][f % len(_KEY_FORMS[p])] for p, f in zip(picks, forms)]
+    if len(set(keys)) < len(keys):
+        return                      # a TOML table cannot hold the same key twice
+    axes = "".join(f'"{k}" = {to_toml({"v": _VALUES[len(p)]}).split("= ", 1)[1].strip()}\n'
+                   for k, p in zip(keys, picks))
+    path = tmp_path_factory.mktemp("ov") / "s.toml"
+    path.write_text('name = "ov"\nbase = "paper-nominal"\ncontrollers = ["pid"]\n[axes]\n' + axes)
+    overlap = any(a[:min(len(a), len(b))] == b[:min(len(a), len(b))]
+                  for i, a in enumerate(picks) for b in picks[:i])
+    if overlap:
+        with pytest.raises(ConfigError) as exc:
+            load_sweep(path)
+        text = "\n".join(exc.value.problems)
+        assert "sets what" in text
+        bad = [line for line in exc.value.problems if "sets what" in line]
+        assert all(line.count("axes.") == 2 for line in bad)
+    else:
+        assert len(load_sweep(path).axes) == len(keys)
+
+
+@fuzz_settings(30)
+@given(lengths=st.lists(st.integers(1, 5000), min_size=1, max_size=4),
+       seeds=st.integers(1, 5), samples=st.one_of(st.none(), st.integers(1, 10**12)))
+def test_sweep_sizes_at_the_limit(tmp_path_factory, lengths, seeds, samples):
+    """Over MAX_RUNS is refused with the count and the factors, before cases are built; at or
+    under it the spec has exactly that many runs."""
+    import math as m
+
+    from ftcanalysis.batch.spec import MAX_RUNS
+
+    keys = ["faults.bias[0]", "faults.bias[1]", "faults.bias[2]", "faults.bias[3]"]
+    axes = "".join(f'"{k}" = {{ linspace = [0.0, 0.1, {n}] }}\n' for k, n in zip(keys, lengths))
+    total = (samples if samples is not None else m.prod(lengths)) * seeds
+    path = tmp_path_factory.mktemp("sz") / "s.toml"
+    path.write_text('name = "sz"\nbase = "paper-nominal"\ncontrollers = ["pid"]\n'
+                    f"seeds = {seeds}\n" + (f"samples = {samples}\n" if samples else "")
+                    + "[axes]\n" + axes)
+    if total > MAX_RUNS:
+        with pytest.raises(ConfigError, match=f"{total} runs; at most {MAX_RUNS}"):
+            load_sweep(path)
+    elif total <= 20_000:           # building larger accepted sweeps is not what is fuzzed
+        assert len(load_sweep(path).runs()) == total
+
+
+@fuzz_settings(20)
+@given(depth=st.integers(1, 3000), table=st.booleans())
+def test_nesting_depth(capsys, depth, table):
+    """Arrays or inline tables nested to any depth: the scenario runs or is refused in one
+    line, never a RecursionError."""
+    inner = "{a = " * depth + "1" + "}" * depth if table else "[" * depth + "]" * depth
+    run_file(capsys, f'name = "deep"\nx = {inner}\n',
+             lambda path, _: ["simulate", "--scenario", path, "--controller", "pid"] + FAST)
+
+
+_extreme = st.one_of(st.floats(min_value=1e-300, max_value=1e-6),
+                     st.floats(min_value=1e6, max_value=1e300))
+
+
+@fuzz_settings(25)
+@given(key=st.sampled_from(["vehicle.mass", "vehicle.Ix", "vehicle.K3",
+                            "controllers.pid.position.kp", "controllers.pid.attitude.kd",
+                            "controllers.smc.position.c", "controllers.ndo-smc.observer.position.R",
+                            "command_filter.omega"]), value=_extreme)
+def test_numeric_extremes_through_linear(capsys, key, value):
+    """Valid but extreme values: exit 0 with strict JSON (entries may say "not computable"),
+    or exit 2 in one line; never a traceback."""
+    code, out, _ = run_cli(capsys, ["linear", "--scenario", "paper-fault", "--set",
+                                    f"{key}={value!r}", "--json"])
+    assert code in (0, 2)
+    if code == 0:
+        import json
+
+        doc = json.loads(out)
+        for by in doc["loops"].values():
+            for m in by.values():
+                assert m["linear_model"] or m["note"].startswith(("not computable",
+                                                                  "no linear model"))
+
+
+_hostile = st.one_of(
+    st.sampled_from(["\x1b[2J", "\x1b]0;title\x07", "\u202e", "line\nbreak", "=HYPERLINK(1)",
+                     "+cmd|' /C calc'!A0", "-1+1", "@SUM(1)", "\tx", "\rx", "<script>x</script>",
+                     "$\\frac{a$", "&amp;"]),
+    st.text(min_size=1, max_size=12))
+
+
+@fuzz_settings(25)
+@given(name=_hostile, description=_hostile)
+def test_hostile_strings_into_terminal_and_csv(capsys, tmp_path_factory, name, description):
+    """A scenario's description printed by ftc compare has no raw control or formatting
+    character; a description axis value in results.csv never starts a formula."""
+    import csv
+    import json
+    import unicodedata
+
+    folder = tmp_path_factory.mktemp("hs")
+    scen = folder / "s.toml"
+    scen.write_text(to_toml({"name": "hostile", "description": description, "duration": 0.3}))
+    code, out, _ = run_cli(capsys, ["compare", "--scenario", str(scen), "--controllers", "pid"])
+    if code == 0:
+        assert not any(unicodedata.category(ch) in ("Cc", "Cf") and ch != "\n" for ch in out)
+    sweep = folder / "w.toml"
+    sweep.write_text('name = "w"\nbase = "paper-nominal"\ncontrollers = ["pid"]\n[set]\n'
+                     "duration = 0.3\n[axes]\ndescription = "
+                     + json.dumps([name, description]) + "\n")
+    code, _, _ = run_cli(capsys, ["sweep", str(sweep), "--out", str(folder / "o"), "--executor",
+                                  "local", "-q"])
+    if code == 0:
+        with open(folder / "o" / "results.csv", newline="", encoding="utf-8") as fh:
+            cells = [r["description"] for r in csv.DictReader(fh)]
+        assert cells and all(not c or c[0] not in "=+-@\t\r" for c in cells)
+        assert "<script>" not in (folder / "o" / "index.html").read_text(encoding="utf-8")
