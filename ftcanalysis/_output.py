@@ -56,37 +56,26 @@ def dumps(doc):
 def write_atomic(path, text):
     """Write ``text`` (a string, or an iterable of strings written in turn) to ``path``
     through a temporary file in the same folder and ``os.replace``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            for part in ([text] if isinstance(text, str) else text):
-                fh.write(part)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_together({path: text})
 
 
 def write_together(files):
-    """Write ``{path: text}`` so that they change together: every temporary file is complete
-    before the first is moved into place (a failure leaves all the previous files)."""
+    """Write ``{path: text}`` (each text a string or an iterable of strings) so that the files
+    change together: every temporary file is complete before the first is moved into place,
+    so a failure leaves all the previous files."""
     temps = []
     try:
         for path, text in files.items():
             folder = os.path.dirname(os.path.abspath(path))
+            os.makedirs(folder, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
             temps.append((tmp, path))
             with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(text)
+                for part in ([text] if isinstance(text, str) else text):
+                    fh.write(part)
             umask = os.umask(0)
             os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
+            os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes 0600; give the usual permissions
         for tmp, path in temps:
             os.replace(tmp, path)
     except BaseException:
