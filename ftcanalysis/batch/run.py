@@ -246,15 +246,29 @@ def _run_process(spec, chunks, write, bar, workers, plugins):
 
     # spawn, not fork: numba's thread pool in this process must not be forked
     context = multiprocessing.get_context("spawn")
-    queue = stop = None
+    queue = stop = drainer = None
     if bar is not None:             # per-run progress: workers count their finished runs
         queue, stop = context.Queue(), threading.Event()
-        threading.Thread(target=_drain, args=(queue, bar, stop), daemon=True).start()
+        drainer = threading.Thread(target=_drain, args=(queue, bar, stop), daemon=True)
+        drainer.start()
     try:
         _process_loop(spec, chunks, write, workers, plugins, context, queue)
     finally:
         if stop is not None:
             stop.set()
+            drainer.join(1.0)
+            _drain_rest(queue, bar)
+
+
+def _drain_rest(queue, bar):
+    """The counts still in the queue once the workers are gone (the last progress line)."""
+    import queue as queues
+
+    while True:
+        try:
+            bar.update(queue.get(timeout=0.05))
+        except (queues.Empty, OSError, EOFError, ValueError):
+            return
 
 
 def _process_loop(spec, chunks, write, workers, plugins, context, queue):
