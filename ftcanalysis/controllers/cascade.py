@@ -17,7 +17,7 @@ import functools
 
 from .._jit import njit
 from ..components import REQUIRED_OUTPUTS, Controller, Layout
-from ..model.state import CHANNELS, STATE
+from ..model.state import CHANNELS
 from ..params import CommandFilter
 from ..trajectory import REFERENCE
 from .allocation import filter_output, filter_update
@@ -34,7 +34,6 @@ CASCADE_OUTPUTS = Layout(REQUIRED_OUTPUTS + tuple(f"bU_{c}" for c in CHANNELS))
 
 _F = FILTER_STATE.at
 _R = REFERENCE.at
-_S = STATE.at
 
 
 @functools.lru_cache(maxsize=None)
@@ -56,10 +55,12 @@ class CascadeController(Controller):
 
 
 @njit(inline="always")
-def attitude_references(roll_raw, pitch_raw, y, ref, cs, omega, zeta, dt):
+def attitude_references(roll_raw, pitch_raw, roll, pitch, ref, cs, omega, zeta, dt):
     """Filtered attitude references; advances the filter state (``cs[:FILTER_STATE.size]``).
 
-    At the first call the filter starts at the measured roll and pitch of ``y`` with zero rate.
+    At the first call the filter starts at the measured ``roll`` and ``pitch`` (rad) with zero
+    rate. (They are passed as numbers: passing the state array here cost about 15 % of the
+    kernel's throughput.)
 
     Returns
     -------
@@ -67,8 +68,8 @@ def attitude_references(roll_raw, pitch_raw, y, ref, cs, omega, zeta, dt):
         Roll, pitch (filtered) and yaw (from ``ref``): rad, rad/s, rad/s^2.
     """
     if cs[_F.started] == 0.0:
-        cs[_F.roll_f], cs[_F.roll_f_rate] = y[_S.roll], 0.0
-        cs[_F.pitch_f], cs[_F.pitch_f_rate] = y[_S.pitch], 0.0
+        cs[_F.roll_f], cs[_F.roll_f_rate] = roll, 0.0
+        cs[_F.pitch_f], cs[_F.pitch_f_rate] = pitch, 0.0
         cs[_F.started] = 1.0
     rv, rr = cs[_F.roll_f], cs[_F.roll_f_rate]
     ra = filter_output(roll_raw, rv, rr, omega, zeta)

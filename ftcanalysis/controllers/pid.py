@@ -70,8 +70,8 @@ def pid_step(t, y, ref, cs, p, veh, dt, out):
     thrust, roll_raw, pitch_raw = allocate(out[_O.bU_x], out[_O.bU_y], out[_O.bU_z],
                                            y[_S.yaw], veh[_V.mass])
     out[_O.U1] = thrust
-    value, rate, acc = attitude_references(roll_raw, pitch_raw, y, ref, cs, p[_P.filter_omega],
-                                           p[_P.filter_zeta], dt)
+    value, rate, acc = attitude_references(roll_raw, pitch_raw, y[_S.roll], y[_S.pitch], ref,
+                                           cs, p[_P.filter_omega], p[_P.filter_zeta], dt)
     # written out so that the reference tuples are indexed by constants (see smc.py)
     _attitude_channel(0, value[0], rate[0], acc[0], y, cs, p, veh, out, dt)
     _attitude_channel(1, value[1], rate[1], acc[1], y, cs, p, veh, out, dt)

@@ -149,8 +149,8 @@ def _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat):
     thrust, roll_raw, pitch_raw = allocate(out[_O.bU_x], out[_O.bU_y], out[_O.bU_z],
                                            y[_S.yaw], veh[_V.mass])
     out[_O.U1] = thrust
-    value, rate, acc = attitude_references(roll_raw, pitch_raw, y, ref, cs, p[_P.filter_omega],
-                                           p[_P.filter_zeta], dt)
+    value, rate, acc = attitude_references(roll_raw, pitch_raw, y[_S.roll], y[_S.pitch], ref,
+                                           cs, p[_P.filter_omega], p[_P.filter_zeta], dt)
     _attitude_channel(0, f[3], dhat[3], value[0], rate[0], acc[0], y, p, veh, out, kind)
     _attitude_channel(1, f[4], dhat[4], value[1], rate[1], acc[1], y, p, veh, out, kind)
     _attitude_channel(2, f[5], dhat[5], value[2], rate[2], acc[2], y, p, veh, out, kind)
