@@ -155,26 +155,31 @@ def _tex(expr):
 
 
 _DTILDE = '<mover accent="true"><mi>D</mi><mo>&#732;</mo></mover>'
-#: Presentation MathML of the symbols whose names SymPy would print as plain text.
-_MATHML_SYMBOLS = {
-    "<mi>Vdot</mi>": '<mover accent="true"><mi>V</mi><mo>&#729;</mo></mover>',
-    "<mi>Dtilde</mi>": _DTILDE,
-    "<mi>Dhat</mi>": '<mover accent="true"><mi>D</mi><mo>^</mo></mover>',
-    "<mi>supDtilde</mi>": f"<mrow><mo>sup</mo><mo>|</mo>{_DTILDE}<mo>|</mo></mrow>",
-    "<mi>treach</mi>": "<msub><mi>T</mi><mtext>reach</mtext></msub>",
-    "<mi>fderived</mi>": "<msub><mi>f</mi><mtext>derived</mtext></msub>",
-    "<mi>fpaper</mi>": "<msub><mi>f</mi><mtext>paper</mtext></msub>",
-    "<msub><mi>T</mi><mi>reach</mi></msub>": "<msub><mi>T</mi><mtext>reach</mtext></msub>",
-    "<msub><mi>T</mi><mi>run</mi></msub>": "<msub><mi>T</mi><mtext>run</mtext></msub>",
-}
+#: The SymPy names of the toolkit's symbols: presentation MathML and plain text (``expression``,
+#: ``ftc check``). Longer names first: the text is replaced by substring.
+_SYMBOLS = (
+    ("supDtilde", f"<mrow><mo>sup</mo><mo>|</mo>{_DTILDE}<mo>|</mo></mrow>", "sup|D̃|"),
+    ("Dtilde", _DTILDE, "D̃"),
+    ("Dhat", '<mover accent="true"><mi>D</mi><mo>^</mo></mover>', "D̂"),
+    ("Vdot", '<mover accent="true"><mi>V</mi><mo>&#729;</mo></mover>', "V̇"),
+    ("treach", "<msub><mi>T</mi><mtext>reach</mtext></msub>", "T_reach"),
+    ("fderived", "<msub><mi>f</mi><mtext>derived</mtext></msub>", "derived"),
+    ("fpaper", "<msub><mi>f</mi><mtext>paper</mtext></msub>", "paper"),
+)
+#: Subscripts SymPy prints as identifiers that are words, not products of letters.
+_MATHML_WORDS = {"<msub><mi>T</mi><mi>reach</mi></msub>":
+                 "<msub><mi>T</mi><mtext>reach</mtext></msub>",
+                 "<msub><mi>T</mi><mi>run</mi></msub>": "<msub><mi>T</mi><mtext>run</mtext></msub>"}
 
 
 def _mathml(expr):
     """Presentation MathML of ``expr`` with the toolkit's symbols as mathematics (D&#771;,
     V&#775;, subscripts as text)."""
     text = sp.mathml(expr, printer="presentation")
-    for name, markup in _MATHML_SYMBOLS.items():
-        text = text.replace(name, markup)
+    for name, markup, _ in _SYMBOLS:
+        text = text.replace(f"<mi>{name}</mi>", markup)
+    for word, markup in _MATHML_WORDS.items():
+        text = text.replace(word, markup)
     return text
 
 
@@ -186,14 +191,9 @@ def _polynomial(c1, c0):
     return f"λ² {term(c1, ' λ')} {term(c0, '')}"
 
 
-#: Plain-text names of the same symbols (``expression`` of a condition, ``ftc check``).
-_TEXT_SYMBOLS = (("supDtilde", "sup|D̃|"), ("Dtilde", "D̃"), ("Dhat", "D̂"), ("Vdot", "V̇"),
-                 ("treach", "T_reach"), ("fderived - fpaper", "derived - paper"))
-
-
 def _text(expr):
     text = str(expr)
-    for name, shown in _TEXT_SYMBOLS:
+    for name, _, shown in _SYMBOLS:
         text = text.replace(name, shown)
     return text
 
