@@ -38,9 +38,8 @@ def ranking_window(run):
 
 
 def position_rmse(run, window=None):
-    """3-D position RMSE (m) of a run's ``window`` (default: the ranking window)."""
-    r = (window or ranking_window(run))["rmse"]
-    return math.sqrt(sum(r[c] ** 2 for c in _POS))
+    """3-D position RMSE (``rmse_3d``, m) of a run's ``window`` (default: the ranking window)."""
+    return (window or ranking_window(run))["rmse_3d"]
 
 
 def attitude_rmse(run, window=None):
