@@ -141,6 +141,18 @@ class SimResult:
             traces=None if self.traces is None else self.traces[runs],
             trace_rows=self.trace_rows[runs], trace_names=self.trace_names)
 
+    @classmethod
+    def concat(cls, parts):
+        """One result of the runs of several results, in order (without traces)."""
+        return cls(
+            scenarios=[s for p in parts for s in p.scenarios],
+            controllers=[c for p in parts for c in p.controllers],
+            status=np.concatenate([p.status for p in parts]),
+            t_end=np.concatenate([p.t_end for p in parts]),
+            metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics},
+            traces=None, trace_rows=np.concatenate([p.trace_rows for p in parts]),
+            trace_names=parts[0].trace_names)
+
     def to_pandas(self, i=0):
         """Run ``i``'s traces as a tidy pandas ``DataFrame``: one row per recorded instant,
         one column per trace name (``docs/outputs.md``), indexed by ``t`` (s).

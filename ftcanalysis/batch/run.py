@@ -101,7 +101,7 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
                 parts.append(simulate(scenarios[k:k + PROGRESS_STEP],
                                       names[k:k + PROGRESS_STEP], traces=False))
                 report(len(parts[-1]))
-            result = _concat(parts)
+            result = type(parts[0]).concat(parts)
     finally:
         numba.set_num_threads(previous)
     rows = []
@@ -112,20 +112,6 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
                      float(result.t_end[i]),
                      *(None if not math.isfinite(v) else v for v in metrics)))
     return rows
-
-
-def _concat(parts):
-    """One result of the runs of several results (status, end times and metrics)."""
-    import numpy as np
-
-    first = parts[0]
-    return type(first)(
-        scenarios=[s for p in parts for s in p.scenarios],
-        controllers=[c for p in parts for c in p.controllers],
-        status=np.concatenate([p.status for p in parts]),
-        t_end=np.concatenate([p.t_end for p in parts]),
-        metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics},
-        traces=None, trace_rows=np.concatenate([p.trace_rows for p in parts]))
 
 
 def _chunks(spec, todo, size):
@@ -228,14 +214,16 @@ def _worker_chunk(base, axis_keys, items, plugins):
 
 
 def _drain(queue, bar, stop):
-    """Move the workers' run counts to the progress display until ``stop`` is set."""
+    """Move the workers' run counts to the progress display until ``stop`` is set and the
+    queue is empty (the counts of the last chunks reach the display too)."""
     import queue as queues
 
-    while not stop.is_set():
+    while True:
         try:
-            bar.update(queue.get(timeout=0.2))
+            bar.update(queue.get(timeout=0.2 if not stop.is_set() else 0.05))
         except queues.Empty:
-            continue
+            if stop.is_set():
+                return
         except (OSError, EOFError, ValueError):      # a worker died while writing to it
             return
 
@@ -256,19 +244,7 @@ def _run_process(spec, chunks, write, bar, workers, plugins):
     finally:
         if stop is not None:
             stop.set()
-            drainer.join(1.0)
-            _drain_rest(queue, bar)
-
-
-def _drain_rest(queue, bar):
-    """The counts still in the queue once the workers are gone (the last progress line)."""
-    import queue as queues
-
-    while True:
-        try:
-            bar.update(queue.get(timeout=0.05))
-        except (queues.Empty, OSError, EOFError, ValueError):
-            return
+            drainer.join(2.0)
 
 
 def _process_loop(spec, chunks, write, workers, plugins, context, queue):
