@@ -254,6 +254,13 @@ class NDOSMC(SMC):
         return gains, sign_coefficient(obs.sign)
 
     @classmethod
+    def _observer_dynamics(cls, scenario, ch):
+        """``(A, k)`` of the linearised observer states ``(xhat, Dhat)``, ``k = R a1 w1``."""
+        o, sigma = cls._observer(scenario, ch)
+        k = o.R * o.a1 * o.w1
+        return np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]]), k
+
+    @classmethod
     def linearize(cls, scenario, ch):
         """The SMC law plus the linearised observer, fed with the commanded ``U``.
 
@@ -262,9 +269,7 @@ class NDOSMC(SMC):
         """
         static = cls._static(scenario, ch)
         a = channel_drag(ch, scenario.vehicle)
-        o, sigma = cls._observer(scenario, ch)
-        k = o.R * o.a1 * o.w1
-        A = np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]])
+        A, k = cls._observer_dynamics(scenario, ch)
         B = np.array([[static[0, 0], static[0, 1] - a], [0.0, k]])
         return LinearLaw(A, B, np.array([[0.0, -1.0]]), static, ("xhat", "Dhat"))
 
@@ -272,11 +277,9 @@ class NDOSMC(SMC):
     def linear_tracker(cls, scenario, ch):
         static = cls._tracker_static(scenario, ch)
         a = channel_drag(ch, scenario.vehicle)
-        o, sigma = cls._observer(scenario, ch)
-        k = o.R * o.a1 * o.w1
+        A, k = cls._observer_dynamics(scenario, ch)
         B = np.array([static[0] + np.array([0, 0, 0, 0, -a]), [0, 0, 0, 0, k]])
-        return LinearLaw(np.array([[0.0, 0.0], [-k, sigma * o.R * o.a2 * o.w2]]), B,
-                         np.array([[0.0, -1.0]]), static, ("xhat", "Dhat"))
+        return LinearLaw(A, B, np.array([[0.0, -1.0]]), static, ("xhat", "Dhat"))
 
     @classmethod
     def capacity(cls, scenario, ch):
