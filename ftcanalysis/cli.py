@@ -273,17 +273,20 @@ def _cmd_scenarios(args):
 
 
 def _cmd_sweeps(args):
-    from ._config import ConfigError
-    from .batch.spec import load_sweep, resolve_sweep, shipped_sweeps
+    from ._config import ConfigError, read_toml_file
+    from .batch.spec import resolve_sweep, shipped_sweeps
 
+    shipped = shipped_sweeps()
     if args.show:
-        if args.show not in shipped_sweeps():
+        if args.show not in shipped:
             resolve_sweep(args.show)      # the error with the closest name
             raise ConfigError([f"sweeps: {line_safe(args.show)}: not a shipped sweep"])
-        print(shipped_sweeps()[args.show].read_text(encoding="utf-8"), end="")
+        print(shipped[args.show].read_text(encoding="utf-8"), end="")
         return 0
-    rows = [{"name": name, "description": load_sweep(path).description, "path": str(path)}
-            for name, path in shipped_sweeps().items()]
+    # the description is all the list needs: the files are read, not validated and expanded
+    rows = [{"name": name, "path": str(path),
+             "description": read_toml_file(path, "missing")[0].get("description", "")}
+            for name, path in shipped.items()]
     if args.json:
         print(dumps(rows), end="")
         return 0
