@@ -10,6 +10,7 @@ as ``(key, message)`` pairs; callers prefix the file name.
 
 import dataclasses
 import difflib
+import functools
 import math
 import re
 import typing
@@ -107,6 +108,12 @@ def _join(where, key):
     return f"{where}.{key}" if where else key
 
 
+@functools.cache
+def _fields(cls):
+    """Type hints and ``{TOML key: field}`` of dataclass ``cls`` (computed once per class)."""
+    return typing.get_type_hints(cls), {_key(f): f for f in dataclasses.fields(cls)}
+
+
 def check(cls, data, where="", require=False):
     """Problems of a (partial) table ``data`` for dataclass ``cls``.
 
@@ -128,8 +135,7 @@ def check(cls, data, where="", require=False):
     """
     if not isinstance(data, dict):
         return [(where, f"must be a table (got {format_value(data)})")]
-    hints = typing.get_type_hints(cls)
-    by_key = {_key(f): f for f in dataclasses.fields(cls)}
+    hints, by_key = _fields(cls)
     problems = []
     for key, value in data.items():
         path = _join(where, key)

@@ -9,13 +9,19 @@ changed file means a new folder. ``NUMBA_CACHE_DIR``, when set, wins.
 
 import contextlib
 import os
+import warnings
 
 import numba
 from numba.core import config
 
 from ._cache import cache_dir
 
-__all__ = ["njit", "cached_njit"]
+__all__ = ["njit", "cached_njit", "CacheWarning"]
+
+
+class CacheWarning(UserWarning):
+    """numba's cache could not be written; the kernel was compiled for this process only."""
+
 
 def njit(func=None, internal=False, **options):
     """Compiled helper (not cached on its own; compiled into the kernels that call it).
@@ -52,6 +58,32 @@ def cached_njit(**options):
 
     def decorate(func):
         with _numba_cache_dir():
-            return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(func)
+            dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy", **options)(func)
+        _tolerate_cache_write_errors(dispatcher)
+        return dispatcher
 
     return decorate
+
+
+def _tolerate_cache_write_errors(dispatcher):
+    """Make a failed write of numba's cache (a full disk, say) a warning, not an exception.
+
+    numba compiles, adds the compiled overload to the dispatcher and only then saves it; its
+    save raises the ``OSError`` out of the call. The cache is an optimisation: the kernel runs
+    from memory. (numba has no public hook for this: its ``_cache`` attribute is wrapped.)
+    """
+    cache = getattr(dispatcher, "_cache", None)
+    save = getattr(cache, "save_overload", None)
+    if save is None:
+        return
+
+    def save_or_warn(sig, data):
+        try:
+            save(sig, data)
+        except OSError as exc:
+            where = getattr(cache, "cache_path", None)
+            warnings.warn(f"cannot write numba's cache{f' in {where}' if where else ''} "
+                          f"({exc.strerror or exc}); compiled for this process only",
+                          CacheWarning, stacklevel=2)
+
+    cache.save_overload = save_or_warn

@@ -451,7 +451,8 @@ def _cmd_linear(args):
                       "DM[s]", "Ms"], faulty))
     print()
     for loop_name, o in doc["observer"].items():
-        poles = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in o["poles"])
+        poles = (o["note"] if o["poles"] is None else
+                 ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in o["poles"]))
         res = ", ".join(f"{w} rad/s: {v:.3f}" for w, v in o["residual_at"].items())
         print(f"{loop_name} observer: Dhat/D = {o['transfer_function']}; poles {poles}; "
               f"-3 dB bandwidth {_fmt(o['bandwidth_rad_s'])} rad/s")
@@ -599,9 +600,16 @@ def main(argv=None):
     stdout = sys.stdout
     if human:                     # JSON escapes by itself; CSV is data, written as it is
         sys.stdout = _EscapedOutput(stdout)
+    import warnings
+
+    def one_line_warning(message, category, *_args, **_kwargs):
+        _fail([f"ftc {args.command}: warning: {message}"])
+
     try:
-        _load_plugins(args)
-        return _COMMANDS[args.command](args)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line_warning
+            _load_plugins(args)
+            return _COMMANDS[args.command](args)
     except ConfigError as exc:
         return _fail(exc.problems)
     except KeyboardInterrupt:

@@ -23,6 +23,7 @@ throughput as numba's ``prange`` and saves its parallel-loop compilation (about 
 kernel), which matters now that a report compiles one kernel per controller.
 """
 
+import contextlib
 import hashlib
 import importlib.util
 import os
@@ -240,43 +241,76 @@ def _source(comp):
 _KERNELS = {}
 
 
-def _folder():
+def _folders():
+    """Where generated kernels go: the cache folder, then a private temporary folder."""
     from ._cache import cache_dir
 
     import numba
 
     folder = cache_dir(f"kernels-numba{numba.__version__}")
-    if folder is None:
-        folder = _FALLBACK.get("folder") or tempfile.mkdtemp(prefix="ftcanalysis-kernels-")
-        _FALLBACK["folder"] = folder
-    return folder
+    if folder is not None:
+        yield folder
+    if "folder" not in _FALLBACK:
+        import atexit
+        import shutil
+
+        _FALLBACK["folder"] = tempfile.mkdtemp(prefix="ftcanalysis-kernels-")
+        atexit.register(shutil.rmtree, _FALLBACK["folder"], ignore_errors=True)
+    yield _FALLBACK["folder"]
 
 
 _FALLBACK = {}
+
+
+def _write_if_changed(path, text):
+    try:
+        with open(path, encoding="utf-8") as fh:
+            if fh.read() == text:
+                return
+    except OSError:
+        pass
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def kernel_path(comp):
     """Path of the generated source of a composition, written if it is missing or stale.
 
     The file is rewritten only when its content differs, so that numba's cache of it (keyed by
-    the file's time stamp) stays valid across processes.
+    the file's time stamp) stays valid across processes. When the cache folder cannot take it
+    (a full disk, say) a private temporary folder does.
+
+    Raises
+    ------
+    ConfigError
+        Neither folder can take the file (one line naming it).
     """
     if comp.measurement not in MEASUREMENTS:
         raise ValueError(f"unknown measurement stage {comp.measurement!r}")
-    folder = _folder()
-    path = os.path.join(folder, f"kernel_{comp.key()}.py")
     source = _source(comp)
+    failed = None
     try:
-        with open(path, encoding="utf-8") as fh:
-            current = fh.read()
-    except OSError:
-        current = None
-    if current != source:
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
-    return path
+        for folder in _folders():
+            path = os.path.join(folder, f"kernel_{comp.key()}.py")
+            try:
+                _write_if_changed(path, source)
+                return path
+            except OSError as exc:
+                failed = (path, exc)
+    except OSError as exc:                  # no temporary folder either
+        failed = failed or (tempfile.gettempdir(), exc)
+    from ._config import ConfigError
+
+    path, exc = failed
+    raise ConfigError([f"{path}: cannot write the generated kernel ({exc.strerror or exc}); "
+                       "free some space or set FTC_CACHE_DIR to another folder"])
 
 
 def build_kernel(comp):

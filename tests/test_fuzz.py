@@ -276,14 +276,27 @@ def test_nesting_depth(capsys, depth, table):
 
 
 _extreme = st.one_of(st.floats(min_value=1e-300, max_value=1e-6),
-                     st.floats(min_value=1e6, max_value=1e300))
+                     st.floats(min_value=1e6, max_value=1e300),
+                     st.sampled_from([5e-324, 1e308]))
+_EXTREME_KEYS = st.sampled_from(
+    ["vehicle.mass", "vehicle.Ix", "vehicle.K3", "vehicle.K4", "command_filter.omega",
+     "controllers.pid.position.kp", "controllers.pid.attitude.kd", "controllers.smc.position.c",
+     "controllers.ndo-smc.attitude.alpha", "controllers.ndo-smc.attitude.k1"]
+    + [f"controllers.ndo-smc.observer.{loop}.{g}" for loop in ("position", "attitude")
+       for g in ("R", "a1", "a2", "w1", "w2")])
 
 
-@fuzz_settings(25)
-@given(key=st.sampled_from(["vehicle.mass", "vehicle.Ix", "vehicle.K3",
-                            "controllers.pid.position.kp", "controllers.pid.attitude.kd",
-                            "controllers.smc.position.c", "controllers.ndo-smc.observer.position.R",
-                            "command_filter.omega"]), value=_extreme)
+def _strict_json(text):
+    import json
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} in JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+@fuzz_settings(40)
+@given(key=_EXTREME_KEYS, value=_extreme)
 def test_numeric_extremes_through_linear(capsys, key, value):
     """Valid but extreme values: exit 0 with strict JSON (entries may say "not computable"),
     or exit 2 in one line; never a traceback."""
@@ -291,13 +304,29 @@ def test_numeric_extremes_through_linear(capsys, key, value):
                                     f"{key}={value!r}", "--json"])
     assert code in (0, 2)
     if code == 0:
-        import json
-
-        doc = json.loads(out)
+        doc = _strict_json(out)
         for by in doc["loops"].values():
             for m in by.values():
                 assert m["linear_model"] or m["note"].startswith(("not computable",
                                                                   "no linear model"))
+        for o in doc["observer"].values():
+            assert o["poles"] is not None or o["note"].startswith("not computable (")
+
+
+@fuzz_settings(40)
+@given(key=_EXTREME_KEYS, value=_extreme)
+def test_numeric_extremes_through_check(capsys, key, value):
+    """The symbolic conditions of extreme values: evaluated, or failing as "not computable"
+    (exit 1); strict JSON; never a traceback (OverflowError, LinAlgError, brentq's ValueError
+    before)."""
+    code, out, _ = run_cli(capsys, ["check", "--scenario", "paper-fault", "--set",
+                                    f"{key}={value!r}", "--json"])
+    assert code in (0, 1, 2)
+    if code in (0, 1):
+        doc = _strict_json(out)
+        for c in doc["conditions"]:
+            assert "note" not in c["values"] or (not c["holds"] and
+                                                 c["values"]["note"].startswith("not computable"))
 
 
 _hostile = st.one_of(

@@ -365,6 +365,24 @@ def test_numerically_extreme_values_give_not_computable_entries(override, capsys
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("override", ["controllers.ndo-smc.observer.attitude.R=1e308",
+                                      "controllers.ndo-smc.observer.position.a1=5e-324",
+                                      "controllers.ndo-smc.attitude.alpha=1e12"])
+def test_extreme_observer_and_smc_gains_through_check_and_report(override, tmp_path, capsys):
+    """These raised LinAlgError (roots of an infinite polynomial), brentq's ValueError and
+    OverflowError in ``check``, ``linear`` and ``report``. Now the conditions that cannot be
+    evaluated fail saying "not computable", and the report is written."""
+    assert main(["check", "--scenario", "paper-fault", "--set", override, "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    broken = [c for c in doc["conditions"] if "note" in c["values"]]
+    assert broken and all(not c["holds"] and "not computable (" in c["detail"] for c in broken)
+    out = tmp_path / "r"
+    assert main(["report", "--scenario", "paper-fault", "--scenario", "paper-fault-printed",
+                 "--set", "duration=1.0", "--set", override, "--out", str(out), "-q"]) == 0
+    assert "not computable (" in (out / "index.html").read_text()
+
+
+@pytest.mark.slow
 def test_bad_dask_schedulers_end_in_one_line_and_leave_nothing(tmp_path, capsys):
     """Not an address; a closed port; a server that answers HTTP (speaks only when spoken
     to): each is exit 2 with one line, within the connect timeout, and no output folder."""
@@ -421,6 +439,30 @@ def test_sweep_sizes_are_checked_before_anything_is_built(tmp_path, capsys, text
     assert err == [f"{path}: {message}"] or err[0].startswith(f"{path}: {message}")
     grown_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
     assert grown_kib < 200 * 1024 and not (tmp_path / "o").exists()
+
+
+def test_an_axis_value_checks_only_the_table_it_changes(tmp_path, monkeypatch):
+    """Validating a value of ``faults.rho[1]`` checks the ``faults`` table, not the whole
+    scenario again: 14 scalar checks per value (111 before, about 0.5 ms a value). Counted, not
+    timed. A bad value is still found and named."""
+    import ftcanalysis._config as config
+    from ftcanalysis.batch import load_sweep
+
+    calls = []
+    scalar = config._check_scalar
+    monkeypatch.setattr(config, "_check_scalar", lambda *a: calls.append(1) or scalar(*a))
+    path = tmp_path / "many.toml"
+    counts = []
+    for n in (1, 501):
+        path.write_text('base = "paper-fault"\n[axes]\n'
+                        f'"faults.rho[1]" = {{ linspace = [0.1, 1.0, {n}] }}\n')
+        calls.clear()
+        load_sweep(path)
+        counts.append(len(calls))
+    assert (counts[1] - counts[0]) / 500 <= 20, counts
+    path.write_text('base = "paper-fault"\n[axes]\n"faults.rho[1]" = [0.5, -1.0]\n')
+    with pytest.raises(config.ConfigError, match=r"axes\.faults\.rho\[1\]: faults\.rho"):
+        load_sweep(path)
 
 
 def test_many_disturbances_and_huge_traces_are_refused_before_allocation(tmp_path, capsys):
@@ -582,3 +624,30 @@ def test_a_report_that_cannot_finish_leaves_the_previous_pair(tmp_path):
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert {n: (out / n).read_bytes() for n in before} == before
     assert not list(out.glob(".tmp-*"))
+
+
+@pytest.mark.slow
+def test_a_full_cache_disk_compiles_in_memory_or_says_which_file(tmp_path):
+    """A cold cache under a 64 kB file limit: the generated kernel (about 4 kB) and numba's
+    index are written, numba's compiled code is not: one warning line, and the run's numbers
+    are those of a normal run. Under a 1 kB limit the kernel's source itself cannot be written
+    anywhere (neither the cache nor the temporary folder): exit 2, one line naming the file."""
+    cmd = [sys.executable, str(ROOT / "cli.py"), "simulate", "--scenario", "paper-fault",
+           "--controller", "pid", "--set", "duration=1.0", "--json"]
+    env = {**os.environ, "FTC_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    normal = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    p = subprocess.run(cmd, env=env, preexec_fn=_file_limit(64 * 1024), capture_output=True,
+                       text=True)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 0 and len(lines) == 1, p.stderr
+    assert lines[0].startswith("ftc simulate: warning: cannot write numba's cache in ")
+    assert "compiled for this process only" in lines[0]
+    assert json.loads(p.stdout) == json.loads(normal.stdout)
+    assert not list((tmp_path / "cache").rglob("*.tmp*"))
+    p = subprocess.run(cmd, env={**env, "FTC_CACHE_DIR": str(tmp_path / "cold")},
+                       preexec_fn=_file_limit(1024), capture_output=True, text=True)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1, p.stderr
+    assert "cannot write the generated kernel (" in lines[0] and "kernel_" in lines[0]
+    assert not list((tmp_path / "cold").rglob("*.tmp*"))

@@ -38,6 +38,7 @@ from ..model.dynamics import channel_drag
 from ..model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from ..observers import sign_coefficient
 from .hover import hover_disturbance
+from .numeric import NUMERIC_ERRORS, not_computable
 
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
            "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
@@ -438,16 +439,6 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps):
     return doc
 
 
-#: What ``ftc linear`` shows for a loop whose numbers cannot be computed.
-NOT_COMPUTABLE = "not computable"
-_NOT_COMPUTABLE = (ValueError, ArithmeticError, np.linalg.LinAlgError)
-
-
-def _reason(exc):
-    text = " ".join(str(exc).split())
-    return (text[:100] + "...") if len(text) > 100 else text or type(exc).__name__
-
-
 def linear_analysis(scenario, controllers=None):
     """Linear analysis of every channel and controller of a scenario at hover.
 
@@ -488,29 +479,35 @@ def linear_analysis(scenario, controllers=None):
                     warnings.simplefilter("ignore", RuntimeWarning)
                     loops_doc[ch][name] = _loop_document(out, ch, name, plant, scenario, freqs,
                                                          amps)
-            except _NOT_COMPUTABLE as exc:
+            except NUMERIC_ERRORS as exc:
                 # a valid but numerically extreme scenario (a mass of 1e-12 kg, gains of
                 # 1e308): the entry says so instead of the analysis failing
                 for table in (out.controllers, out.loops, out.closed_loops, out.faulty_loops):
                     table[ch].pop(name, None)
                 loops_doc[ch][name] = {"linear_model": False,
-                                       "note": f"{NOT_COMPUTABLE} ({_reason(exc)})"}
+                                       "note": not_computable(exc)}
     obs = scenario.controllers["ndo-smc"].observer
     obs_doc = {}
     for loop_name, gains, chans in (("position", obs.position, CHANNELS[:3]),
                                     ("attitude", obs.attitude, CHANNELS[3:])):
         G = observer_tf(gains, obs.sign, name=f"observer_{loop_name}")
         out.observers[loop_name] = G
-        poles = sorted(G.poles(), key=lambda p: -p.real)
-        stable = all(p.real < 0 for p in poles)
-        obs_doc[loop_name] = {
-            "poles": [[float(p.real), float(p.imag)] for p in poles],
-            "stable": bool(stable),
-            "transfer_function": _observer_text(gains, obs.sign),
-            "bandwidth_rad_s": float(_ct().bandwidth(G)) if stable else None,
-            "residual_at": {f"{w:g}": float(np.abs(1 - G(1j * w)))
-                            for w in _frequencies(scenario, chans)},
-        }
+        entry = {"poles": None, "stable": False,
+                 "transfer_function": _observer_text(gains, obs.sign),
+                 "bandwidth_rad_s": None, "residual_at": {}}
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                poles = sorted(G.poles(), key=lambda p: -p.real)
+                stable = all(p.real < 0 for p in poles)
+                entry.update(
+                    poles=[[float(p.real), float(p.imag)] for p in poles], stable=bool(stable),
+                    residual_at={f"{w:g}": float(np.abs(1 - G(1j * w)))
+                                 for w in _frequencies(scenario, chans)})
+                entry["bandwidth_rad_s"] = float(_ct().bandwidth(G)) if stable else None
+        except NUMERIC_ERRORS as exc:
+            entry["note"] = not_computable(exc)
+        obs_doc[loop_name] = entry
     out.numbers = {"scenario": scenario.name, "switching": SWITCHING_TREATMENT,
                    "loops": loops_doc, "observer": obs_doc, "observer_sign": obs.sign}
     return out

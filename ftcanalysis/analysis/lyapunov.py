@@ -30,6 +30,7 @@ from scipy.optimize import brentq
 from ..model.state import CHANNELS
 from ..observers import reach_time, reachable_range, sign_coefficient
 from .hover import hover_disturbance
+from .numeric import NUMERIC_ERRORS, not_computable
 
 __all__ = ["position_loop", "attitude_loop", "observer_linearisation", "reach_time_expr",
            "reach_time", "reachable_range", "ultimate_bound", "observer_residual", "check"]
@@ -150,6 +151,10 @@ def _poles(gains, sigma):
     return sorted(([float(r.real), float(r.imag)] for r in roots), key=lambda p: -p[0])
 
 
+def _reach_expr(ch):
+    return sp.LessThan(sp.Function("treach")(sp.Abs(sp.Symbol(f"D_{ch}"))), sp.Symbol("T_run"))
+
+
 def _tex(expr):
     return sp.latex(expr)
 
@@ -243,32 +248,49 @@ def check(scenario, trace=None):
         R, a1, a2, w1, w2 = lin["symbols"]
         subs = {R: gains.R, a1: gains.a1, a2: gains.a2, w1: gains.w1, w2: gains.w2,
                 lin["sigma"]: sp.Integer(int(sigma))}
-        c1, c0 = float(lin["c1"].subs(subs)), float(lin["c0"].subs(subs))
-        stable = c1 > 0 and c0 > 0
-        rng = reachable_range(scenario.duration, gains)
-        observer[loop] = {
-            "poles": _poles(gains, sigma), "stable": stable,
-            "characteristic_polynomial": str(lin["poly"].subs(subs)),
-            "rate_bound": gains.R ** 2 * gains.a1, "reachable_range": rng,
-        }
+        hurwitz = sp.Eq(lin["poly"].subs(lin["sigma"], sp.Integer(int(sigma))), 0)
+        need = {ch: abs(req["constant"][ch]) + req["amplitude"][ch] for ch in chans}
+        try:
+            with np.errstate(all="ignore"):
+                c1, c0 = float(lin["c1"].subs(subs)), float(lin["c0"].subs(subs))
+                stable = c1 > 0 and c0 > 0
+                rng = reachable_range(scenario.duration, gains)
+                t_need = {ch: reach_time(need[ch], gains) for ch in chans}
+                observer[loop] = {
+                    "poles": _poles(gains, sigma), "stable": stable,
+                    "characteristic_polynomial": str(lin["poly"].subs(subs)),
+                    "rate_bound": gains.R ** 2 * gains.a1, "reachable_range": rng,
+                }
+        except NUMERIC_ERRORS as exc:
+            # valid but extreme gains (1e308, 5e-324): the conditions cannot be evaluated,
+            # so they do not hold, and say why
+            note = not_computable(exc)
+            observer[loop] = {"poles": None, "stable": False, "note": note,
+                              "characteristic_polynomial": str(lin["poly"].subs(subs)),
+                              "rate_bound": None, "reachable_range": None}
+            conditions.append(_cond(f"observer.{loop}.hurwitz", False, hurwitz,
+                                    f"{loop} NDO ({obs.sign} sign): {note}", {"note": note}))
+            for ch in chans:
+                reach[ch] = (0.0, np.inf)
+                conditions.append(_cond(
+                    f"observer.{ch}.range", False, _reach_expr(ch),
+                    f"{ch}: hover needs |D| up to {need[ch]:.4g}; reach time {note}",
+                    {"required": need[ch], "note": note}))
+            continue
         conditions.append(_cond(
-            f"observer.{loop}.hurwitz", stable,
-            sp.Eq(lin["poly"].subs(lin["sigma"], sp.Integer(int(sigma))), 0),
+            f"observer.{loop}.hurwitz", stable, hurwitz,
             f"{loop} NDO ({obs.sign} sign): {_polynomial(c1, c0)}; Routh-Hurwitz needs both "
             f"coefficients > 0", {"c1": c1, "c0": c0}))
         for ch in chans:
-            need = abs(req["constant"][ch]) + req["amplitude"][ch]
-            t_need = reach_time(need, gains)
-            reach[ch] = (rng, t_need)
-            expr = sp.LessThan(sp.Function("treach")(sp.Abs(sp.Symbol(f"D_{ch}"))),
-                               sp.Symbol("T_run"))
+            reach[ch] = (rng, t_need[ch])
             conditions.append(_cond(
-                f"observer.{ch}.range", stable and t_need <= scenario.duration, expr,
-                f"{ch}: hover needs |D| up to {need:.4g} (constant {req['constant'][ch]:.4g}, "
-                f"oscillating {req['amplitude'][ch]:.4g}); the estimate's rate bound "
-                f"R² (a₁ − a₂ tanh(w₂ D / R)) reaches it after at least {t_need:.4g} s; "
-                f"reachable in {scenario.duration:g} s: {rng:.4g}",
-                {"required": need, "reach_time_s": t_need, "reachable_range": rng}))
+                f"observer.{ch}.range", stable and t_need[ch] <= scenario.duration,
+                _reach_expr(ch),
+                f"{ch}: hover needs |D| up to {need[ch]:.4g} (constant "
+                f"{req['constant'][ch]:.4g}, oscillating {req['amplitude'][ch]:.4g}); the "
+                f"estimate's rate bound R² (a₁ − a₂ tanh(w₂ D / R)) reaches it after at least "
+                f"{t_need[ch]:.4g} s; reachable in {scenario.duration:g} s: {rng:.4g}",
+                {"required": need[ch], "reach_time_s": t_need[ch], "reachable_range": rng}))
 
     delta = _estimation_error_bounds(scenario, req, reach, trace)
     pos = ndo.position
@@ -284,22 +306,39 @@ def check(scenario, trace=None):
     att = ndo.attitude
     al = attitude_loop()
     sym = {al["k1"]: att.k1, al["k2"]: att.k2, al["alpha"]: att.alpha, al["beta"]: att.beta}
-    M = float(al["M"].subs(sym))
-    T = float(al["reaching_time"].subs(sym))
-    conditions.append(_cond(
-        "attitude_smc.fixed_time", M > 0 and T < scenario.duration,
-        sp.LessThan(sp.Symbol("T_reach"), al["reaching_time"]),
-        f"V̇ ≤ −{M:.4g} V without disturbance; s reaches 0 within {T:.4g} s from any "
-        f"initial value", {"M": M, "reaching_time_bound_s": T}))
+    fixed_time = sp.LessThan(sp.Symbol("T_reach"), al["reaching_time"])
+    try:
+        with np.errstate(all="ignore"):
+            M, T = float(al["M"].subs(sym)), float(al["reaching_time"].subs(sym))
+            r_star = float(al["r_star"].subs(sym))
+        conditions.append(_cond(
+            "attitude_smc.fixed_time", M > 0 and T < scenario.duration, fixed_time,
+            f"V̇ ≤ −{M:.4g} V without disturbance; s reaches 0 within {T:.4g} s from any "
+            f"initial value", {"M": M, "reaching_time_bound_s": T}))
+    except NUMERIC_ERRORS as exc:
+        M = T = r_star = None
+        note = not_computable(exc)
+        conditions.append(_cond("attitude_smc.fixed_time", False, fixed_time,
+                                f"reaching time bound: {note}", {"note": note}))
     bounds = {}
     for ch in CHANNELS[3:]:
-        r = ultimate_bound(delta[ch], att)
+        bound = sp.LessThan(sp.Symbol("r_Delta") / sp.Symbol("c"), sp.Symbol("theta_max"))
+        try:
+            with np.errstate(all="ignore"):
+                r = ultimate_bound(delta[ch], att)
+        except NUMERIC_ERRORS as exc:
+            bounds[ch] = {"sup_dtilde": delta[ch], "s_bound": None, "error_bound_rad": None,
+                          "note": not_computable(exc)}
+            if ch != "yaw":
+                conditions.append(_cond(f"attitude_smc.{ch}.ultimate_bound", False, bound,
+                                        f"{ch}: ultimate bound {bounds[ch]['note']}",
+                                        bounds[ch]))
+            continue
         bounds[ch] = {"sup_dtilde": delta[ch], "s_bound": r, "error_bound_rad": r / att.c}
         if ch == "yaw":
             continue
         conditions.append(_cond(
-            f"attitude_smc.{ch}.ultimate_bound", r / att.c < scenario.divergence.tilt,
-            sp.LessThan(sp.Symbol("r_Delta") / sp.Symbol("c"), sp.Symbol("theta_max")),
+            f"attitude_smc.{ch}.ultimate_bound", r / att.c < scenario.divergence.tilt, bound,
             f"{ch}: with sup |D̃| = {delta[ch]:.4g}, V̇ < 0 for |s| > {r:.4g}; the error "
             f"settles within {r / att.c:.4g} rad (tilt limit {scenario.divergence.tilt:.4g})",
             bounds[ch]))
@@ -314,7 +353,7 @@ def check(scenario, trace=None):
                              c: abs(req["constant"][c]) + req["amplitude"][c]
                              for c in CHANNELS[:3]}},
         "attitude_smc": {"V_dot": str(al["V_dot"]), "M": M, "reaching_time_bound_s": T,
-                         "r_star": float(al["r_star"].subs(sym)), "ultimate_bounds": bounds},
+                         "r_star": r_star, "ultimate_bounds": bounds},
         "required": {"constant": req["constant"], "amplitude": req["amplitude"]},
     }
 

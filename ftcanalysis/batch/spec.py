@@ -364,8 +364,11 @@ def load_sweep(path):
     for key, values in axes:
         tokens = parse_key(key)
         distinct = {json.dumps(v, sort_keys=True, default=str): v for v in values}
+        top = tokens[0]
         for value in distinct.values():       # each distinct value on its own against the base
-            trial = copy.deepcopy(base)
+            # only the top-level table the key lies in can change (the base passed as a
+            # whole); cross-field checks come once the cases are built
+            trial = {top: copy.deepcopy(base[top])} if top in base else {}
             try:
                 set_key(trial, tokens, value)
             except KeyError as exc:

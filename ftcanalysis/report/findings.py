@@ -104,6 +104,9 @@ def _observer_cause(scene):
     failed = scene.failed_conditions(("observer.", "attitude_smc."))
     if not failed:
         return ""
+    broken = [c for c in failed if "note" in c["values"]]
+    if broken:                              # numbers too extreme to evaluate the condition
+        return f"condition {broken[0]['id']} is {broken[0]['values']['note']}"
     unstable = [c for c in failed if c["id"].endswith(".hurwitz")]
     if unstable:
         c = unstable[0]

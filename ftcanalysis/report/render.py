@@ -164,11 +164,12 @@ def _notes(study):
     i = _find(study, "paper-fault-printed")
     r = _run(study, "paper-fault-printed", "ndo-smc")
     if r is not None:
-        poles = study.checks[i]["observer"]["attitude"]["poles"]
+        observer = study.checks[i]["observer"]["attitude"]
+        poles = (observer["note"] if observer["poles"] is None else
+                 ", ".join(f"{p[0]:+.4g}" for p in observer["poles"]) + " rad/s")
         measured["Observer sign"] = (
             f"paper-fault-printed: NDO-SMC {r['status']} at t = {r['t_end']:.3f} s; the "
-            f"printed attitude observer's poles are "
-            + ", ".join(f"{p[0]:+.4g}" for p in poles) + " rad/s.")
+            f"printed attitude observer's poles are {poles}.")
     i = _find(study, "paper-fault-accel")
     if i is not None and "ndo-smc" in study.results[i].controllers:
         res = study.results[i]
@@ -192,7 +193,9 @@ def _notes(study):
                         if r["status"] != "ok")
         measured["Observer range"] = (
             f"paper-fault: constant lumped disturbance at hover {need} rad/s² against "
-            f"{rng:.3g} rad/s² reachable in {study.scenarios[i].duration:g} s. "
+            + (f"{rng:.3g} rad/s² reachable" if rng is not None
+               else doc["observer"]["attitude"]["note"] + " as")
+            + f" in {study.scenarios[i].duration:g} s. "
             + (f"Diverged: {div}." if div else "No run diverged."))
     i = _find(study, "paper-nominal")
     if i is not None:

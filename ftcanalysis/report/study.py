@@ -66,7 +66,7 @@ def _bode(lin):
     loops = {ch: {name: (omega, *la.bode(L, omega)) for name, L in lin.loops[ch].items()}
              for ch in BODE_CHANNELS}
     observers = {name: (omega, *la.bode(G, omega)) for name, G in lin.observers.items()
-                 if all(p.real < 0 for p in G.poles())}
+                 if lin.numbers["observer"][name]["stable"]}
     return {"loops": loops, "observer": observers}
 
 
