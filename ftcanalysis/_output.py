@@ -28,6 +28,7 @@ __all__ = ["plain", "dumps", "write_atomic", "write_together", "write_json", "wr
 MARKER = ".ftcanalysis.json"
 REPORT_FILES = frozenset({"index.html", "metrics.json", "data"})
 SIMULATE_FILES = frozenset({"traces.csv", "metrics.json"})
+TUNE_FILES = frozenset({"tune.json", "tuned.toml", "index.html", "verify"})
 SWEEP_FILES = frozenset({"results.sqlite", "results.sqlite-wal", "results.sqlite-shm",
                          "results.sqlite-journal", "results.sqlite-lock", "results.csv",
                          "summary.json", "index.html"})

@@ -94,6 +94,39 @@ def _parser():
                         "the summary as JSON")
     _add_plugin(p)
 
+    p = sub.add_parser("tune", help="search a controller's gains that meet the conditions "
+                                    "under a scenario's faults")
+    p.add_argument("--scenario", action="append", dest="scenarios", required=True, metavar="S",
+                   help="built-in name or scenario TOML file (repeatable: the worst case counts)")
+    p.add_argument("--controller", help="the controller to tune")
+    p.add_argument("--controllers", help="comma-separated: tune each with the same budget "
+                                         "(outputs in DIR/NAME/)")
+    p.add_argument("--free", action="append", default=[], metavar="KEY=[lo,hi]",
+                   help="a free scenario key and its box (repeatable; default: the "
+                        "controller's default set, see docs/tune.md)")
+    p.add_argument("--budget", type=int, default=None, metavar="N",
+                   help="candidates to evaluate (default 1200)")
+    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the search")
+    p.add_argument("--min-phase-margin", type=float, default=30.0, metavar="DEG",
+                   help="phase margin every loop keeps at the faults (default 30)")
+    p.add_argument("--min-gain-margin", type=float, default=2.0, metavar="G",
+                   help="gain margin every loop keeps at the faults (default 2)")
+    p.add_argument("--weight-effort", type=float, default=None, metavar="W",
+                   help="weight of the mean square input after the transient (m per N², "
+                        "default 1e-6)")
+    p.add_argument("--weight-chattering", type=float, default=None, metavar="W",
+                   help="weight of the inputs' total variation per second (m per N/s, "
+                        "default 1e-7)")
+    p.add_argument("--verify-seeds", type=int, default=4, metavar="N",
+                   help="seeds per disturbance scale in the verification sweep (default 4)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default reports/tune/NAME)")
+    p.add_argument("--force", action="store_true", help="write into DIR even if it holds "
+                                                        "other files")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    _add_set(p)
+    _add_json(p)
+    _add_plugin(p)
+
     p = sub.add_parser("simulate", help="one scenario, one controller")
     p.add_argument("--scenario", required=True, help="built-in name or scenario TOML file")
     p.add_argument("--controller", required=True,
@@ -567,8 +600,130 @@ def _cmd_sweep(args):
     return 0
 
 
+def _tune_spec(args, name, tables, overrides):
+    import math
+
+    from ._config import ConfigError
+    from .tune import DEFAULT_BUDGET, Targets, TuneSpec, Weights, default_free, parse_free
+
+    problems = []
+    budget = DEFAULT_BUDGET if args.budget is None else args.budget
+    if not 1 <= budget <= 1_000_000:
+        problems.append(f"--budget: must be within [1, 1000000] (got {budget})")
+    if not 0 <= args.seed < 2**32:
+        problems.append(f"--seed: must be within [0, 4294967295] (got {args.seed})")
+    if not 1 <= args.verify_seeds <= 1000:
+        problems.append(f"--verify-seeds: must be within [1, 1000] (got {args.verify_seeds})")
+    for flag, value in (("--min-phase-margin", args.min_phase_margin),
+                        ("--min-gain-margin", args.min_gain_margin),
+                        ("--weight-effort", args.weight_effort),
+                        ("--weight-chattering", args.weight_chattering)):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            problems.append(f"{flag}: must be a finite number >= 0 (got {value})")
+    if problems:
+        raise ConfigError(problems)
+    free = parse_free(args.free, tables[0]) if args.free else default_free(name)
+    weights = Weights(**{k: v for k, v in (("effort", args.weight_effort),
+                                           ("chattering", args.weight_chattering))
+                         if v is not None})
+    return TuneSpec(scenarios=tuple(args.scenarios), controller=name, free=free, budget=budget,
+                    seed=args.seed, targets=Targets(args.min_phase_margin, args.min_gain_margin),
+                    weights=weights, overrides=tuple(overrides), verify_seeds=args.verify_seeds)
+
+
+def _cmd_tune(args):
+    import os
+
+    from ._config import ConfigError
+    from ._output import TUNE_FILES, check_out_dir, write_marker, write_together
+    from .scenarios import load_scenario, parse_overrides
+    from .tune import failure_summary, tuned_document
+    from .tune.run import base_tables
+
+    if bool(args.controller) == bool(args.controllers):
+        raise ConfigError(["--controller, --controllers: give one of them"])
+    names = [args.controller] if args.controller else _controllers(args.controllers)
+    if args.controller:
+        _controllers(args.controller, "--controller")
+    if args.free and len(names) > 1:
+        raise ConfigError(["--free: with --controllers every controller is tuned over its "
+                           "default keys; tune one --controller to name free keys"])
+    overrides = parse_overrides(args.overrides)
+    for ref in args.scenarios:
+        load_scenario(ref, overrides)         # every scenario valid with the overrides
+    stem = os.path.splitext(os.path.basename(args.scenarios[0]))[0]
+    out = args.out or os.path.join("reports", "tune", f"{stem}-{'-'.join(names)}")
+    check_out_dir(out, TUNE_FILES | set(names), args.force)
+    from .report.tune import render_tune
+
+    def say(message):
+        if not args.quiet:
+            print(f"ftc tune: {message}", file=sys.stderr, flush=True)
+
+    tables = base_tables(args.scenarios, overrides)
+    specs = [_tune_spec(args, name, tables, overrides) for name in names]
+    docs, code = {}, 0
+    write_marker(out, "ftc tune")
+    for spec in specs:
+        folder = out if len(specs) == 1 else os.path.join(out, spec.controller)
+        if len(specs) > 1:
+            say(f"{spec.controller}: {len(spec.free)} free keys, budget {spec.budget}")
+        from .tune import tune
+
+        doc = tune(spec, folder, progress=say)
+        files = {os.path.join(folder, "tune.json"): dumps(doc)}
+        if doc["best"] is not None:
+            files[os.path.join(folder, "tuned.toml")] = tuned_document(
+                spec, doc["best"]["values"], tables, folder)
+        try:
+            write_together(files)
+            render_tune(doc, folder)
+        except OSError as exc:
+            raise ConfigError([f"{folder}: cannot write the outputs ({exc.strerror})"]) from None
+        docs[spec.controller] = doc
+        if doc["interrupted"]:
+            code = 130
+        elif doc["best"] is None:
+            say(failure_summary(doc))
+            code = max(code, 1)
+    if len(specs) > 1:
+        write_together({os.path.join(out, "tune.json"): dumps(
+            {"controllers": {c: {"folder": c, "best": d["best"], "before": d["before"],
+                                 "after": d["after"], "verification": d["verification"]}
+                             for c, d in docs.items()}})})
+    if args.json:
+        print(dumps(docs if len(docs) > 1 else docs[names[0]]), end="")
+    else:
+        _print_tune(docs, out, len(specs) > 1)
+    return code
+
+
+def _print_tune(docs, out, several):
+    import os
+
+    rows = []
+    for c, d in docs.items():
+        for label, rec in (("scenario's", d["before"]), ("tuned", d["after"])):
+            for run in (rec or {}).get("runs", []) or [None]:
+                ver = d["verification"][0] if d["verification"] and label == "tuned" else None
+                rows.append([c, label, run["scenario"] if run else "-",
+                             (run["status"] + ("" if run["status"] == "ok" else
+                                               f" at {run['t_end']:.3f} s")) if run else "-",
+                             _fmt(run["rmse_3d_after_transient"]) if run else "-",
+                             (f"{ver['failed']}/{ver['runs']}" if ver else "-")])
+    print(_table(["controller", "gains", "scenario", "status", "rmse_3d_after_transient[m]",
+                  "verification failed"], rows))
+    for c, d in docs.items():
+        folder = os.path.join(out, c) if several else out
+        t = d["timings"]
+        print(f"\n{c}: {len(d['candidates'])} candidates, {d['feasible']} feasible, "
+              f"{t['candidates_per_s']:.1f} candidates/s; wrote {folder}/tune.json, "
+              + (f"{folder}/tuned.toml, " if d["best"] else "") + f"{folder}/index.html")
+
+
 _COMMANDS = {"report": _cmd_report, "sweep": _cmd_sweep, "simulate": _cmd_simulate,
              "compare": _cmd_compare, "check": _cmd_check, "linear": _cmd_linear,
+             "tune": _cmd_tune,
              "sweeps": _cmd_sweeps,
              "scenarios": _cmd_scenarios, "controllers": _cmd_controllers, "keys": _cmd_keys}
 

@@ -439,6 +439,48 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps):
     return doc
 
 
+def fault_margins(scenario, name):
+    """Gain and phase margins of controller ``name``'s loops at the scenario's faults.
+
+    The lean part of :func:`linear_analysis` that a tuner evaluates for every candidate: for each
+    channel, the loop ``rho L`` (``rho`` the effectiveness of the channel's actuator) and its
+    ``gain_margin`` (smallest above 1, ``inf`` if none) and ``phase_margin_deg``.
+
+    Returns
+    -------
+    dict
+        ``{channel: {"gain_margin": float, "phase_margin_deg": float}}``; a channel without a
+        linear model is absent, and one whose numbers break has ``"note"`` instead.
+    """
+    import contextlib
+    import io
+
+    ct = _ct()
+    lin = linearize_hover(scenario.vehicle)
+    out = {}
+    for ch in CHANNELS:
+        try:
+            with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+                warnings.simplefilter("ignore", RuntimeWarning)
+                K = controller(ch, name, scenario)
+                if K is None:
+                    continue
+                plant = channel_plant(lin, ch, scenario.command_filter, scenario.vehicle)
+                L = loop(plant, K)
+                rho = float(scenario.faults.rho[ACTUATOR[ch]])
+                if not all(np.all(np.isfinite(np.asarray(m))) for m in (L.A, L.B, L.C, L.D)):
+                    raise ValueError("the loop has non-finite coefficients")
+                gm, pm, *_ = ct.stability_margins(
+                    ct.ss(L.A, L.B, rho * L.C, rho * L.D), returnall=True)
+            gm, pm = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (gm, pm))
+            upper = [g for g in gm if g > 1]
+            out[ch] = {"gain_margin": float(min(upper)) if upper else np.inf,
+                       "phase_margin_deg": float(np.min(pm)) if pm.size else np.inf}
+        except NUMERIC_ERRORS as exc:
+            out[ch] = {"note": not_computable(exc)}
+    return out
+
+
 def linear_analysis(scenario, controllers=None):
     """Linear analysis of every channel and controller of a scenario at hover.
 

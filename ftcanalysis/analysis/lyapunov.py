@@ -155,6 +155,20 @@ def _reach_expr(ch):
     return sp.LessThan(sp.Function("treach")(sp.Abs(sp.Symbol(f"D_{ch}"))), sp.Symbol("T_run"))
 
 
+def reaching_bounds(att):
+    """``(M, T_reach, r_star)`` of fixed-time attitude gains ``att`` (k1, k2, alpha, beta).
+
+    ``V' <= -M V`` without disturbance, ``s`` reaches 0 within ``T_reach`` (s) from any initial
+    value; raises one of :data:`~ftcanalysis.analysis.numeric.NUMERIC_ERRORS` for gains whose
+    numbers overflow.
+    """
+    al = attitude_loop()
+    sym = {al["k1"]: att.k1, al["k2"]: att.k2, al["alpha"]: att.alpha, al["beta"]: att.beta}
+    with np.errstate(all="ignore"):
+        return (float(al["M"].subs(sym)), float(al["reaching_time"].subs(sym)),
+                float(al["r_star"].subs(sym)))
+
+
 def _tex(expr):
     return sp.latex(expr)
 
@@ -305,12 +319,9 @@ def check(scenario, trace=None):
 
     att = ndo.attitude
     al = attitude_loop()
-    sym = {al["k1"]: att.k1, al["k2"]: att.k2, al["alpha"]: att.alpha, al["beta"]: att.beta}
     fixed_time = sp.LessThan(sp.Symbol("T_reach"), al["reaching_time"])
     try:
-        with np.errstate(all="ignore"):
-            M, T = float(al["M"].subs(sym)), float(al["reaching_time"].subs(sym))
-            r_star = float(al["r_star"].subs(sym))
+        M, T, r_star = reaching_bounds(att)
         conditions.append(_cond(
             "attitude_smc.fixed_time", M > 0 and T < scenario.duration, fixed_time,
             f"V̇ ≤ −{M:.4g} V without disturbance; s reaches 0 within {T:.4g} s from any "
