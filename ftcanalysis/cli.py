@@ -71,6 +71,9 @@ def _parser():
                    help="write into --out even if it holds files other than a previous report")
     p.add_argument("--controllers", default=None,
                    help="comma-separated controller names (default: every registered one)")
+    p.add_argument("--tuned", metavar="DIR", default=None,
+                   help="add 'tuned with equal effort': the paper's faults flown with the "
+                        "gains of an ftc tune output folder")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     _add_plugin(p)
 
@@ -501,7 +504,7 @@ def _cmd_report(args):
     from ._config import ConfigError
     from ._output import REPORT_FILES, check_out_dir
     from .report import DEFAULT_SCENARIOS, render_report, run_study, summary_rows
-    from .scenarios import load_scenario
+    from .scenarios import load_scenario, parse_overrides
 
     scenarios, problems = [], []
     for name in args.scenarios or DEFAULT_SCENARIOS:
@@ -512,6 +515,19 @@ def _cmd_report(args):
     if problems:
         raise ConfigError(problems)
     controllers = _controllers(args.controllers)
+    tuned = None
+    if args.tuned:
+        from .report.tuned import READINGS, load_tuned, tuned_scenarios
+
+        tuned = load_tuned(args.tuned)
+        missing = [c for c in controllers if c not in tuned]
+        if missing:
+            raise ConfigError([f"{args.tuned}: --tuned: no tuned gains for "
+                               f"{', '.join(missing)} (tune them, or name --controllers)"])
+        names = {s.name for s in scenarios}
+        scenarios += [load_scenario(r, args.overrides) for r in READINGS if r not in names]
+        scenarios += [s for s in tuned_scenarios(tuned, parse_overrides(args.overrides))
+                      if s.name not in names]
     out = args.out or os.path.join("reports", "paper")
     check_out_dir(out, REPORT_FILES, args.force)
 
@@ -521,6 +537,8 @@ def _cmd_report(args):
 
     t0 = time.perf_counter()
     study = run_study(scenarios, progress=say, controllers=controllers)
+    if tuned is not None:
+        study.tuned = {"source": args.tuned, "gains": tuned}
     try:
         written = render_report(study, out, progress=say)
     except OSError as exc:

@@ -150,3 +150,46 @@ def test_ctrl_c_writes_the_best_candidate_found(tmp_path):
     assert doc["best"]["objective"] < DIVERGED and doc["verification"] == []
     assert (out / "tuned.toml").exists() and not list(out.glob(".tmp-*"))
     assert os.path.isfile(out / "index.html")
+
+
+def test_report_tuned_needs_an_ftc_tune_folder(tmp_path, capsys):
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "tune.json").write_text("[1, 2")
+    for folder, message in ((tmp_path / "none", "no such file"),
+                            (tmp_path / "bad", "not a tune.json")):
+        code = main(["report", "--scenario", "paper-nominal", "--tuned", str(folder), "--out",
+                     str(tmp_path / "r"), "-q"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and message in err[0], err
+        assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+def test_report_with_tuned_gains_flies_the_tuned_files(tmp_path, capsys):
+    """``ftc tune --controllers`` then ``ftc report --tuned``: the twins of both readings fly
+    each controller with its tuned.toml's gains (the twin's NDO-SMC RMSE is the one ``ftc
+    compare`` gives for the tuned file), and the page has the section."""
+    tuned = tmp_path / "t"
+    subprocess.run([sys.executable, str(ROOT / "cli.py"), "tune", "--scenario", "paper-fault",
+                    "--controllers", "pid,smc,ndo-smc", "--budget", "60", "--verify-seeds", "1",
+                    "--out", str(tuned), "-q"], check=True, capture_output=True)
+    out = tmp_path / "r"
+    assert main(["report", "--scenario", "paper-nominal", "--tuned", str(tuned), "--out",
+                 str(out), "-q"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    names = [s["scenario"] for s in doc["scenarios"]]
+    assert names == ["paper-nominal", "paper-fault", "paper-fault-accel", "paper-fault-tuned",
+                     "paper-fault-accel-tuned"]
+    rows = doc["tuned"]["rows"]
+    assert len(rows) == 6 and {r["controller"] for r in rows} == {"pid", "smc", "ndo-smc"}
+    capsys.readouterr()
+    for c in ("pid", "ndo-smc"):
+        assert main(["compare", "--scenario", str(tuned / c / "tuned.toml"), "--controllers", c,
+                     "--json"]) == 0
+        want = json.loads(capsys.readouterr().out)["runs"][0]
+        row = next(r for r in rows if r["reading"] == "paper-fault" and r["controller"] == c)
+        assert row["tuned"]["status"] == want["status"]
+        if want["status"] == "ok":
+            assert row["tuned"]["rmse_3d"] == want["metrics"]["after_transient"]["rmse_3d"]
+    assert any(c["reading"] == "paper-fault" for c in doc["tuned"]["claims"])
+    assert "Tuned with equal effort" in (out / "index.html").read_text()

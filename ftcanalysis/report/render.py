@@ -91,6 +91,11 @@ def metrics_document(study, claims=None):
 
     doc = {"toolkit": {"name": "ftcanalysis", "version": __version__}, "claims": claims,
            "units": {"runs": nested_units()}, "scenarios": []}
+    if study.tuned:
+        from .tuned import comparison
+
+        doc["tuned"] = {"source": study.tuned["source"], "controllers": study.tuned["gains"],
+                        **comparison(study, claims)}
     for i, s in enumerate(study.scenarios):
         doc["scenarios"].append({
             "scenario": s.name,
@@ -101,6 +106,15 @@ def metrics_document(study, claims=None):
                        "observer": study.linear[i]["observer"]},
         })
     return plain(doc)
+
+
+def _tuned_context(study, claims):
+    if not study.tuned:
+        return None
+    from .tuned import comparison
+
+    return {"source": study.tuned["source"], "gains": study.tuned["gains"],
+            **comparison(study, claims)}
 
 
 def _find(study, name):
@@ -396,6 +410,7 @@ def render_report(study, out_dir, progress=None):
         "manifest": [(s, to_toml(s.to_dict()), files["scenarios"][i])
                      for i, s in enumerate(study.scenarios)],
         "timings": timings,
+        "tuned": _tuned_context(study, claims),
         "settling_band": SETTLING_BAND,
         "rise_fraction": RISE_FRACTION,
     }

@@ -43,6 +43,9 @@ class Study:
         ``observer[loop]`` -> ``(omega, magnitude dB, phase deg)``.
     timings : dict
         Wall time (s) per stage.
+    tuned : dict
+        With ``ftc report --tuned``: the tuned gains per controller
+        (:func:`ftcanalysis.report.tuned.load_tuned`) and ``source``, the folder.
     """
 
     scenarios: list
@@ -52,6 +55,7 @@ class Study:
     linear: list = field(default_factory=list)
     bode: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    tuned: dict = field(default_factory=dict)
 
     def runs(self, i):
         """JSON documents of scenario ``i``'s runs (as ``ftc compare --json`` prints them)."""
