@@ -50,6 +50,9 @@ def test_fault_margins_are_those_of_the_whole_linear_analysis(name):
     through ``loop_margins`` on the full analysis): equal to 1e-9."""
     scenario = load_scenario("paper-fault")
     lean = fault_margins(scenario, name)
+    cache = {}
+    assert fault_margins(scenario, name, cache) == lean and len(cache) == len(lean)
+    assert fault_margins(scenario, name, cache) == lean         # from the cache
     full = linear_analysis(scenario, [name]).numbers["loops"]
     for ch, m in lean.items():
         ref = full[ch][name]["at_faults"]

@@ -439,12 +439,21 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps):
     return doc
 
 
-def fault_margins(scenario, name):
+def fault_margins(scenario, name, cache=None):
     """Gain and phase margins of controller ``name``'s loops at the scenario's faults.
 
     The lean part of :func:`linear_analysis` that a tuner evaluates for every candidate: for each
     channel, the loop ``rho L`` (``rho`` the effectiveness of the channel's actuator) and its
     ``gain_margin`` (smallest above 1, ``inf`` if none) and ``phase_margin_deg``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    name : str
+    cache : dict, optional
+        Margins already computed, keyed by everything a loop depends on (the channel, ``rho``,
+        the vehicle, the command filter and the controller's linear law): a tuner whose free
+        keys leave a loop unchanged computes it once.
 
     Returns
     -------
@@ -456,18 +465,25 @@ def fault_margins(scenario, name):
     import io
 
     ct = _ct()
-    lin = linearize_hover(scenario.vehicle)
+    cls = get_controller(name)
+    lin = None
     out = {}
     for ch in CHANNELS:
         try:
             with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
                 warnings.simplefilter("ignore", RuntimeWarning)
-                K = controller(ch, name, scenario)
-                if K is None:
+                law = cls.linearize(scenario, ch) if cls.linearize is not None else None
+                if law is None:
                     continue
-                plant = channel_plant(lin, ch, scenario.command_filter, scenario.vehicle)
-                L = loop(plant, K)
                 rho = float(scenario.faults.rho[ACTUATOR[ch]])
+                key = (ch, rho, repr(scenario.vehicle), repr(scenario.command_filter),
+                       *((np.shape(m), np.asarray(m, dtype=float).tobytes()) for m in law[:4]))
+                if cache is not None and key in cache:
+                    out[ch] = cache[key]
+                    continue
+                lin = lin or linearize_hover(scenario.vehicle)
+                plant = channel_plant(lin, ch, scenario.command_filter, scenario.vehicle)
+                L = loop(plant, _ss(law, ["q", "v"], "U", f"{name.replace('-', '_')}_{ch}"))
                 if not all(np.all(np.isfinite(np.asarray(m))) for m in (L.A, L.B, L.C, L.D)):
                     raise ValueError("the loop has non-finite coefficients")
                 gm, pm, *_ = ct.stability_margins(
@@ -478,6 +494,9 @@ def fault_margins(scenario, name):
                        "phase_margin_deg": float(np.min(pm)) if pm.size else np.inf}
         except NUMERIC_ERRORS as exc:
             out[ch] = {"note": not_computable(exc)}
+            continue
+        if cache is not None:
+            cache[key] = out[ch]
     return out
 
 

@@ -169,6 +169,14 @@ def reaching_bounds(att):
                 float(al["r_star"].subs(sym)))
 
 
+@functools.lru_cache(maxsize=None)
+def _observer_coefficients():
+    """``(c1, c0)`` of the observer's characteristic polynomial as a function of
+    ``(R, a1, a2, w1, w2, sigma)``."""
+    lin = observer_linearisation()
+    return sp.lambdify((*lin["symbols"], lin["sigma"]), (lin["c1"], lin["c0"]), modules="numpy")
+
+
 def _tex(expr):
     return sp.latex(expr)
 
@@ -217,9 +225,17 @@ def _text(expr):
     return text
 
 
+@functools.lru_cache(maxsize=256)
+def _rendered(expr):
+    """Text, LaTeX and MathML of a condition's expression (the same for every set of gains:
+    rendered once)."""
+    return _text(expr), _tex(expr), _mathml(expr)
+
+
 def _cond(cid, holds, expr, detail, values=None):
-    return {"id": cid, "holds": bool(holds), "expression": _text(expr), "latex": _tex(expr),
-            "mathml": _mathml(expr), "detail": detail, "values": values or {}}
+    text, latex, mathml = _rendered(expr)
+    return {"id": cid, "holds": bool(holds), "expression": text, "latex": latex,
+            "mathml": mathml, "detail": detail, "values": values or {}}
 
 
 def check(scenario, trace=None):
@@ -266,7 +282,8 @@ def check(scenario, trace=None):
         need = {ch: abs(req["constant"][ch]) + req["amplitude"][ch] for ch in chans}
         try:
             with np.errstate(all="ignore"):
-                c1, c0 = float(lin["c1"].subs(subs)), float(lin["c0"].subs(subs))
+                c1, c0 = (float(c) for c in _observer_coefficients()(
+                    gains.R, gains.a1, gains.a2, gains.w1, gains.w2, sigma))
                 stable = c1 > 0 and c0 > 0
                 rng = reachable_range(scenario.duration, gains)
                 t_need = {ch: reach_time(need[ch], gains) for ch in chans}

@@ -80,10 +80,11 @@ def _smc(scenario):
 SYMBOLIC = {"ndo-smc": _ndo_smc, "smc": _smc}
 
 
-def linear_conditions(scenario, controller, targets):
-    """The margins of ``controller``'s loops at the faults against ``targets``."""
+def linear_conditions(scenario, controller, targets, cache=None):
+    """The margins of ``controller``'s loops at the faults against ``targets`` (``cache``: see
+    :func:`~ftcanalysis.analysis.linear.fault_margins`)."""
     out = []
-    for ch, m in fault_margins(scenario, controller).items():
+    for ch, m in fault_margins(scenario, controller, cache).items():
         if "note" in m:
             out.append({"id": f"linear.{ch}.margins", "holds": False, "detail": m["note"],
                         "shortfall": 1.0})
@@ -100,8 +101,8 @@ def linear_conditions(scenario, controller, targets):
     return out
 
 
-def conditions(scenario, controller, targets):
+def conditions(scenario, controller, targets, cache=None):
     """Every condition of one candidate on one scenario: dicts with ``id``, ``holds``,
     ``detail`` and ``shortfall``; symbolic ones first, the linear margins after."""
     symbolic = SYMBOLIC.get(controller, lambda s: [])(scenario)
-    return symbolic + linear_conditions(scenario, controller, targets)
+    return symbolic + linear_conditions(scenario, controller, targets, cache)

@@ -122,6 +122,7 @@ class Evaluator:
         self.seconds = {"constraints": 0.0, "simulation": 0.0}
         self.simulated_runs = 0
         self.generation = 0
+        self.margins = {}           # loops whose margins are computed (fault_margins' cache)
         self.t0 = time.perf_counter()
 
     def candidate(self, values):
@@ -141,7 +142,8 @@ class Evaluator:
                 shortfall += 1.0
                 scenarios.append(None)
                 continue
-            for c in conditions(scenario, self.spec.controller, self.spec.targets):
+            for c in conditions(scenario, self.spec.controller, self.spec.targets,
+                                self.margins):
                 if not c["holds"]:
                     failed.append({"scenario": scenario.name, "id": c["id"],
                                    "detail": c["detail"]})
@@ -202,8 +204,9 @@ class Evaluator:
             record["conditions"].append(
                 {"scenario": scenario.name,
                  "conditions": [{k: c[k] for k in ("id", "holds", "detail")} for c in
-                                conditions(scenario, self.spec.controller, self.spec.targets)]})
-            margins = fault_margins(scenario, self.spec.controller).values()
+                                conditions(scenario, self.spec.controller, self.spec.targets,
+                                           self.margins)]})
+            margins = fault_margins(scenario, self.spec.controller, self.margins).values()
             pm = [m["phase_margin_deg"] for m in margins if "note" not in m]
             gm = [m["gain_margin"] for m in margins if "note" not in m]
             record["margins"].append({"scenario": scenario.name,
