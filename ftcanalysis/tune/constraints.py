@@ -101,8 +101,11 @@ def linear_conditions(scenario, controller, targets, cache=None):
     return out
 
 
-def conditions(scenario, controller, targets, cache=None):
-    """Every condition of one candidate on one scenario: dicts with ``id``, ``holds``,
-    ``detail`` and ``shortfall``; symbolic ones first, the linear margins after."""
+def conditions(scenario, controller, targets, cache=None, stop_early=False):
+    """The conditions of one candidate on one scenario: dicts with ``id``, ``holds``,
+    ``detail`` and ``shortfall``; the symbolic ones (about 7 ms) first, then the linear margins
+    (about 4 ms a loop that changed), which ``stop_early`` skips when a symbolic one fails."""
     symbolic = SYMBOLIC.get(controller, lambda s: [])(scenario)
+    if stop_early and not all(c["holds"] for c in symbolic):
+        return symbolic
     return symbolic + linear_conditions(scenario, controller, targets, cache)

@@ -143,7 +143,7 @@ class Evaluator:
                 scenarios.append(None)
                 continue
             for c in conditions(scenario, self.spec.controller, self.spec.targets,
-                                self.margins):
+                                self.margins, stop_early=True):
                 if not c["holds"]:
                     failed.append({"scenario": scenario.name, "id": c["id"],
                                    "detail": c["detail"]})
