@@ -58,6 +58,10 @@ def _trace(name):
     m = re.fullmatch(r"u[1-4]", name)
     if m:
         return INPUT_UNITS[name], "applied input after the fault, u = ρ U + α f"
+    m = re.fullmatch(r"T([1-4])(_cmd)?", name)
+    if m:
+        return "N", (f"rotor {m.group(1)}'s thrust: " + ("commanded, M⁻¹ U (before its limits)"
+                                                        if m.group(2) else "delivered"))
     for pattern, pos, att, meaning in _TRACE:
         m = re.fullmatch(pattern, name)
         if m:
@@ -98,6 +102,11 @@ def _metric(name):
         return "s", f"settling time of {tail} (2 % band)"
     if kind == "rise_time":
         return "s", f"rise time of {tail} (10 % to 90 %)"
+    if kind == "rotor_saturated_fraction":
+        return "fraction", (f"fraction of the run's steps rotor {tail}'s command lies outside "
+                    "[0, thrust_max] (runs with vehicle.rotors)")
+    if kind == "rotor_thrust_peak":
+        return "N", f"largest thrust rotor {tail} delivers over the run (runs with vehicle.rotors)"
     raise KeyError(f"unknown metric {name!r}")
 
 
@@ -112,5 +121,7 @@ def nested_units():
     metrics = window()
     metrics.update({"overshoot_percent": {c: "%" for c in _POS},
                     "settling_time": {c: "s" for c in _POS}, "rise_time": {c: "s" for c in _POS},
-                    "after_transient": window()})
+                    "after_transient": window(),
+                    "rotors": {"saturated_fraction": {str(k): "fraction" for k in range(1, 5)},
+                               "thrust_peak": {str(k): "N" for k in range(1, 5)}}})
     return {"t_end": "s", "after_transient_from": "s", "metrics": metrics}

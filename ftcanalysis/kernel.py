@@ -35,15 +35,16 @@ import numpy as np
 
 from ._jit import njit
 from .layout import Layout
+from .metrics import ROTOR_ACCUMULATORS as ROTOR_OUT
 from .scenarios import DivergenceLimits
 from .controllers import get_controller, source_key
 from .disturbances import evaluate
-from .model.dynamics import plant_rhs
+from .model.dynamics import VEHICLE, plant_rhs
 from .model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from .trajectory import N_REF, REFERENCE
 
 __all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "rk4", "STATUS",
-           "TRACE_BASE", "MEASUREMENTS"]
+           "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT"]
 
 #: Run status by code; anything but "ok" is a divergence reason.
 STATUS = ("ok", "non-finite", "tilt-limit", "position-error")
@@ -56,7 +57,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "3"
+_TEMPLATE_VERSION = "4"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R = STATE.at, REFERENCE.at
@@ -98,17 +99,27 @@ def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+#: Actuator stages: name -> what lies between the commanded and the delivered inputs.
+ACTUATORS = {"virtual": "the virtual-input fault only (no rotors)",
+             "rotors": "mixer, rotor limits, rotor faults and motor lag (vehicle.rotors), then "
+                       "the virtual-input fault"}
+#: Trace columns of the rotor stage: delivered and commanded rotor thrusts (N).
+ROTOR_TRACE = tuple(f"T{i}" for i in range(1, 5)) + tuple(f"T{i}_cmd" for i in range(1, 5))
+
+
 @dataclass(frozen=True)
 class Composition:
-    """The components of a run: the controller's registered name and the measurement stage."""
+    """The components of a run: the controller's registered name, the measurement stage and
+    the actuator stage (:data:`ACTUATORS`)."""
 
     controller: str
     measurement: str = "ideal"
+    actuator: str = "virtual"
 
     def key(self):
         """Hash of the template, the composition and every file that defines its components."""
         text = (f"{_TEMPLATE_VERSION}|{self.controller}|{source_key(self.controller)}|"
-                f"{self.measurement}")
+                f"{self.measurement}|{self.actuator}")
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -121,7 +132,7 @@ import numpy as np
 from ftcanalysis._jit import cached_njit, njit
 from ftcanalysis.controllers import get_controller
 from ftcanalysis.disturbances import evaluate
-from ftcanalysis.faults import apply_fault
+from ftcanalysis.faults import apply_fault, rotor_chain
 from ftcanalysis.kernel import diverged, rk4
 from ftcanalysis.metrics import accumulate
 from ftcanalysis.model.dynamics import drift, plant_rhs
@@ -136,7 +147,7 @@ N_OUT = {n_out}
 @cached_njit()
 def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
               n_steps_runs, control_every_runs, transient_runs, every, out_cols, acc_runs,
-              trace_runs, status, t_end, rows_written):
+              trace_runs, status, t_end, rows_written, rotor_runs):
     cs = np.empty(N_CSTATE)
     out = np.empty(N_OUT)
     ref = np.empty({n_ref})
@@ -147,6 +158,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
     err = np.empty(6)
     k1, k2, k3, k4, xt = (np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES),
                           np.empty(N_STATES), np.empty(N_STATES))
+    Tc, Tr, Ud = np.zeros(4), np.zeros(4), np.zeros(4)
 {generic_alloc}    for r in range(x0.shape[0]):
         x = x0[r].copy()
         veh, fp, tp, p = veh_runs[r], fp_runs[r], tp_runs[r], p_runs[r]
@@ -162,7 +174,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
         t_stop = n_steps * dt
         dt_control = dt * control_every
         evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
-        for k in range(n_steps + 1):
+{rotor_init}        for k in range(n_steps + 1):
             t = k * dt
             reference(t, tp, ref)
             code = diverged(x, ref, lim[{l_tilt}], lim[{l_bound}])
@@ -173,8 +185,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
             if k % control_every == 0:
                 y = x             # measurement stage: {measurement}
                 control_step(t, y, ref, cs, p, veh, dt_control, out)
-{copy_u}            apply_fault(t, U, fp, u)
-            if not last:
+{copy_u}{actuate}            if not last:
                 for i in range(3):
                     err[i] = ref[{r_x} + i] - x[{s_x} + i]
 {errors}                accumulate(acc, t, dt, err, U, u_prev, t >= transient, k == 0)
@@ -196,10 +207,33 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                     row[out_cols[j]] = out[j]
 {lumped}                for i in range(6):
                     row[{c_dext} + i] = d[i]
-                rows += 1
+{rotor_trace}                rows += 1
             if not last:
                 rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)
         status[r], t_end[r], rows_written[r] = code, t_stop, rows
+'''
+
+_ACTUATE = {
+    "virtual": "            apply_fault(t, U, fp, u)\n",
+    "rotors": '''            mask = rotor_chain(t, U, veh, fp, beta, k == 0, Tc, Tr, Ud)
+            apply_fault(t, Ud, fp, u)
+            if not last:
+                rot[{r_steps}] += 1.0
+                for i in range(4):
+                    if mask & (1 << i):
+                        rot[{r_sat} + i] += 1.0
+                    if Tr[i] > rot[{r_peak} + i]:
+                        rot[{r_peak} + i] = Tr[i]
+''',
+}
+_ROTOR_INIT = '''        tau = veh[{v_tau}]
+        beta = 1.0 if tau == 0.0 else -np.expm1(-dt / tau)
+        rot = rotor_runs[r]
+        rot[:] = 0.0
+'''
+_ROTOR_TRACE = '''                for i in range(4):
+                    row[out_cols[N_OUT + i]] = Tr[i]
+                    row[out_cols[N_OUT + 4 + i]] = Tc[i]
 '''
 
 _LUMPED_VIRTUAL = '''                drift(x, veh, f)
@@ -226,8 +260,15 @@ def _source(comp):
     copy_u = "".join(f"                U[{i}] = out[{o[f'U{i + 1}']}]\n" for i in range(4))
     errors = "".join(f"                err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
                      for j, a in enumerate(("roll", "pitch", "yaw")))
+    rotors = comp.actuator == "rotors"
     return _SOURCE.format(
-        label=f"controller {comp.controller!r}, measurement {comp.measurement!r}",
+        label=(f"controller {comp.controller!r}, measurement {comp.measurement!r}, actuator "
+               f"{comp.actuator!r}"),
+        actuate=_ACTUATE[comp.actuator].format(r_steps=ROTOR_OUT["steps"],
+                                               r_sat=ROTOR_OUT["saturated_1"],
+                                               r_peak=ROTOR_OUT["peak_1"]),
+        rotor_init=_ROTOR_INIT.format(v_tau=VEHICLE["rotors_time_constant"]) if rotors else "",
+        rotor_trace=_ROTOR_TRACE if rotors else "",
         controller=comp.controller, measurement=MEASUREMENTS[comp.measurement],
         n_states=N_STATES, n_cstate=cls.state.size, n_out=o.size, n_ref=N_REF,
         generic_alloc=("    f = np.empty(6)\n" if virtual
@@ -294,6 +335,8 @@ def kernel_path(comp):
     """
     if comp.measurement not in MEASUREMENTS:
         raise ValueError(f"unknown measurement stage {comp.measurement!r}")
+    if comp.actuator not in ACTUATORS:
+        raise ValueError(f"unknown actuator stage {comp.actuator!r}")
     source = _source(comp)
     failed = None
     try:

@@ -28,7 +28,9 @@ from ._jit import njit
 from .layout import Layout
 from .model.state import CHANNELS, INPUT_NAMES
 
-__all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "N_ACC", "AFTER",
+__all__ = ["accumulate", "finalize", "from_traces", "nested", "METRIC_NAMES", "ROTOR_METRICS",
+           "ROTOR_ACCUMULATORS",
+           "N_ACC", "AFTER",
            "ACCUMULATORS", "SETTLING_BAND", "RISE_FRACTION"]
 
 SETTLING_BAND = 0.02
@@ -73,9 +75,18 @@ def _window_names(prefix):
 AFTER = "after_transient_"
 #: Flat metric names (the columns of sweep tables); ``rmse_3d`` is the root of the summed squared
 #: x, y, z RMSE (the failure criterion of sweeps and what the report ranks by).
+#: Per-run rotor accumulators of the kernels: steps counted, saturated steps of rotors 1-4,
+#: peak delivered thrusts of rotors 1-4 (N).
+ROTOR_ACCUMULATORS = Layout(["steps"] + [f"saturated_{i}" for i in range(1, 5)]
+                            + [f"peak_{i}" for i in range(1, 5)])
+_RA = ROTOR_ACCUMULATORS.at
+#: Rotor metrics (runs with ``vehicle.rotors``; NaN otherwise): the fraction of the run's
+#: steps each rotor's command lies outside ``[0, thrust_max]``, and its peak delivered thrust.
+ROTOR_METRICS = tuple(f"rotor_saturated_fraction_{i}" for i in range(1, 5)) + tuple(
+    f"rotor_thrust_peak_{i}" for i in range(1, 5))
 METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
                      + [f"settling_time_{c}" for c in _POS] + [f"rise_time_{c}" for c in _POS]
-                     + _window_names(AFTER))
+                     + _window_names(AFTER)) + ROTOR_METRICS
 
 
 @njit(internal=True)
@@ -131,7 +142,7 @@ def accumulate(acc, t, dt, err, U, U_prev, steady, first):
                 acc[_AT90 + i] = t
 
 
-def finalize(acc, dt, step_like):
+def finalize(acc, dt, step_like, rotors=None):
     """Metric arrays from accumulators.
 
     Parameters
@@ -141,6 +152,9 @@ def finalize(acc, dt, step_like):
         Sample periods (s).
     step_like : ndarray of bool, shape (n,)
         Runs whose reference is a set-point (overshoot and settling time apply).
+    rotors : ndarray, shape (n, ROTOR_ACCUMULATORS.size), optional
+        The kernels' rotor accumulators (:data:`ROTOR_ACCUMULATORS`; NaN rows for runs without
+        rotors).
 
     Returns
     -------
@@ -179,6 +193,12 @@ def finalize(acc, dt, step_like):
                     lo, hi = acc[:, _AT10 + i], acc[:, _AT90 + i]
                     out[f"rise_time_{c}"] = np.where(applies & (lo >= 0) & (hi >= 0), hi - lo,
                                                      np.nan)
+        rot = (np.full((acc.shape[0], ROTOR_ACCUMULATORS.size), np.nan) if rotors is None
+               else np.asarray(rotors, dtype=np.float64))
+        for i in range(4):
+            out[f"rotor_saturated_fraction_{i + 1}"] = (rot[:, _RA.saturated_1 + i]
+                                                        / rot[:, _RA.steps])
+            out[f"rotor_thrust_peak_{i + 1}"] = rot[:, _RA.peak_1 + i]
     return {name: out[name] for name in METRIC_NAMES}
 
 
@@ -266,4 +286,8 @@ def nested(flat, i):
     doc["settling_time"] = {c: _value(flat[f"settling_time_{c}"][i]) for c in _POS}
     doc["rise_time"] = {c: _value(flat[f"rise_time_{c}"][i]) for c in _POS}
     doc["after_transient"] = window(AFTER)
+    doc["rotors"] = {
+        "saturated_fraction": {str(k): _value(flat[f"rotor_saturated_fraction_{k}"][i])
+                               for k in range(1, 5)},
+        "thrust_peak": {str(k): _value(flat[f"rotor_thrust_peak_{k}"][i]) for k in range(1, 5)}}
     return doc

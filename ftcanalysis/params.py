@@ -9,6 +9,7 @@ Each dataclass has a ``pack()`` method returning a float64 vector in the order o
 compiled kernels index those vectors with the ``*_FIELDS`` tuples defined here.
 """
 
+import functools
 from dataclasses import astuple, dataclass, field
 
 import numpy as np
@@ -16,6 +17,8 @@ import numpy as np
 __all__ = [
     "param",
     "VehicleParams",
+    "RotorSpec",
+    "ROTOR_LAYOUTS",
     "SMCPositionGains",
     "SMCAttitudeGains",
     "ObserverGains",
@@ -49,9 +52,31 @@ class _Packable:
         return np.array(astuple(self), dtype=np.float64)
 
 
+#: Rotor layouts: ``none`` (no rotor chain: the virtual inputs act directly), ``x`` and ``plus``.
+ROTOR_LAYOUTS = ("none", "x", "plus")
+
+
+@dataclass(frozen=True)
+class RotorSpec(_Packable):
+    """The four rotors, the mixer between them and the virtual inputs, their limits and lag.
+
+    Rotors are numbered 1-4 counterclockwise seen from above, body x forward and y left: ``x``
+    layout 1 front-left, 2 back-left, 3 back-right, 4 front-right (arms at 45 degrees); ``plus``
+    layout 1 front, 2 left, 3 back, 4 right. Rotors 1 and 3 give a yaw moment of
+    ``+yaw_coefficient * T``, rotors 2 and 4 of ``-yaw_coefficient * T``.
+    """
+
+    layout: str = param("none", "", "none (no rotor chain), x or plus", choices=ROTOR_LAYOUTS)
+    arm: float = param(0.225, "m", "distance of each rotor from the centre", gt=0)
+    yaw_coefficient: float = param(0.016, "m", "yaw moment per unit thrust", gt=0)
+    thrust_max: float = param(6.0, "N", "largest thrust of a rotor (limits [0, thrust_max])",
+                              gt=0)
+    time_constant: float = param(0.0, "s", "first-order motor lag (0: instantaneous)", ge=0)
+
+
 @dataclass(frozen=True)
 class VehicleParams(_Packable):
-    """Rigid-body quadcopter parameters (the paper's parameter table)."""
+    """Rigid-body quadcopter parameters (the paper's parameter table) and its rotors."""
 
     mass: float = param(1.2, "kg", "mass m", gt=0)
     g: float = param(9.8, "m/s^2", "gravity acceleration", gt=0)
@@ -64,6 +89,19 @@ class VehicleParams(_Packable):
     K4: float = param(0.0022, "N*m*s/rad", "drag moment coefficient roll", ge=0)
     K5: float = param(0.0024, "N*m*s/rad", "drag moment coefficient pitch", ge=0)
     K6: float = param(0.0031, "N*m*s/rad", "drag moment coefficient yaw", ge=0)
+    rotors: RotorSpec = field(default_factory=RotorSpec)
+
+    def pack(self):
+        """The fields as a float64 vector (the rotors flattened last, the layout as its index
+        in :data:`ROTOR_LAYOUTS`)."""
+        return _vehicle_layout().pack(self)
+
+
+@functools.cache
+def _vehicle_layout():
+    from .layout import Layout
+
+    return Layout.of(VehicleParams)
 
 
 @dataclass(frozen=True)

@@ -84,9 +84,8 @@ class Scenario:
     def steady_from(self):
         """Start of the after-transient metrics (s): ``transient``, or the fault onset when
         there is a fault and it starts later."""
-        if self.faults.any:
-            return max(self.transient, self.faults.onset)
-        return self.transient
+        onset = self.faults.first_onset
+        return self.transient if onset is None else max(self.transient, onset)
 
     @property
     def control_every(self):
@@ -146,6 +145,23 @@ BUILTINS = {
 def builtin_names():
     """Names of the built-in scenarios, in the order ``ftc scenarios`` lists them."""
     return list(BUILTINS)
+
+
+#: The rotor chain of the rotor scenarios: an x quadrotor with 0.225 m arms, 6 N rotors (about
+#: twice the 2.94 N each needs at hover) and a 20 ms motor lag.
+_ROTORS = {"layout": "x", "arm": 0.225, "yaw_coefficient": 0.016, "thrust_max": 6.0,
+           "time_constant": 0.02}
+BUILTINS.update({
+    "rotor-loss": ("the paper's helix on an x quadrotor whose rotor 1 drops to 70 % "
+                   "effectiveness at 5 s", {
+                       "vehicle": {"rotors": _ROTORS}, "transient": 10.0,
+                       "faults": {"rotor": [{"rotor": 1, "kind": "loss", "effectiveness": 0.7,
+                                             "onset": 5.0}]}}),
+    "rotor-out": ("hover at (0, 0, 1) m on an x quadrotor whose rotor 1 stops at 5 s",
+                  {"vehicle": {"rotors": _ROTORS}, "duration": 20.0,
+                   "trajectory": {"kind": "hover", "position": [0.0, 0.0, 1.0]},
+                   "faults": {"rotor": [{"rotor": 1, "kind": "off", "onset": 5.0}]}}),
+})
 
 
 def _builtin_dict(name):
@@ -297,5 +313,18 @@ def _cross_check(s):
                                              f"number of steps dt = {s.dt:g} s, at most "
                                              f"1 / dt = {1 / s.dt:g} Hz (got {s.control.rate:g}"
                                              f" Hz: {steps:.6g} steps)"))
+    rotors = s.vehicle.rotors
+    if rotors.layout != "none" and 4 * rotors.thrust_max <= s.vehicle.mass * s.vehicle.g:
+        problems.append(("vehicle.rotors.thrust_max",
+                         f"four rotors of {rotors.thrust_max:g} N cannot lift m g = "
+                         f"{s.vehicle.mass * s.vehicle.g:.4g} N: must be above "
+                         f"{s.vehicle.mass * s.vehicle.g / 4:.4g} N"))
+    from .faults import MAX_ROTOR_FAULTS
+
+    if s.faults.rotor and rotors.layout == "none":
+        problems.append(("faults.rotor", "needs vehicle.rotors (layout x or plus)"))
+    if len(s.faults.rotor) > MAX_ROTOR_FAULTS:
+        problems.append(("faults.rotor", f"{len(s.faults.rotor)} entries; at most "
+                                         f"{MAX_ROTOR_FAULTS}"))
     return problems
 

@@ -22,7 +22,7 @@ from ._output import write_atomic
 from .controllers import get_controller
 from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
 from .faults import apply_fault
-from .kernel import LIMITS, STATUS, TRACE_BASE, Composition, build_kernel
+from .kernel import LIMITS, ROTOR_OUT, ROTOR_TRACE, STATUS, TRACE_BASE, Composition, build_kernel
 from .metrics import N_ACC, finalize, nested
 from .model.dynamics import plant_rhs
 from .model.state import N_STATES
@@ -40,9 +40,10 @@ TRACE_NAMES = TRACE_BASE
 AUTO_TRACE_RUNS = 16
 
 
-def trace_names(controllers):
+def trace_names(controllers, rotors=False):
     """Trace columns of a batch of the named controllers: :data:`TRACE_NAMES`, then every
-    other output of the controllers, in order of first appearance."""
+    other output of the controllers, in order of first appearance, then with ``rotors`` (a run
+    of the batch has ``vehicle.rotors``) the rotor thrusts :data:`ROTOR_TRACE`."""
     names = list(TRACE_NAMES)
     seen = set(names)
     for c in dict.fromkeys(controllers):
@@ -50,7 +51,12 @@ def trace_names(controllers):
             if n not in seen:
                 seen.add(n)
                 names.append(n)
-    return tuple(names)
+    return tuple(names) + (ROTOR_TRACE if rotors else ())
+
+
+def actuator_of(scenario):
+    """The actuator stage of a scenario's runs (:data:`ftcanalysis.kernel.ACTUATORS`)."""
+    return "virtual" if scenario.vehicle.rotors.layout == "none" else "rotors"
 
 
 @dataclass
@@ -332,7 +338,8 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     trace_every = int(trace_every)
     if traces is None:
         traces = n <= AUTO_TRACE_RUNS
-    names = trace_names(controllers)
+    actuators = [actuator_of(s) for s in scenarios]
+    names = trace_names(controllers, rotors="rotors" in actuators)
     column = {c: j for j, c in enumerate(names)}
     n_steps = np.array([s.n_steps for s in scenarios], dtype=np.int64)
     n_rows = int(n_steps.max()) // trace_every + 1 if traces and n else 0
@@ -347,25 +354,29 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     status = np.zeros(n, dtype=np.int64)
     t_end = np.zeros(n)
     rows = np.zeros(n, dtype=np.int64)
+    rot = np.full((n, ROTOR_OUT.size), np.nan)
     groups = {}
-    for i, c in enumerate(controllers):
-        groups.setdefault(c, []).append(i)
+    for i, (c, a) in enumerate(zip(controllers, actuators)):
+        groups.setdefault(Composition(c, actuator=a), []).append(i)
     calls = []
-    for name, idx in groups.items():
-        cls = get_controller(name)
+    for comp, idx in groups.items():
+        cls = get_controller(comp.controller)
         p = _pack([scenarios[i] for i in idx], cls)
         m = len(idx)
-        out_cols = np.array([column[o] for o in cls.outputs], dtype=np.int64)
+        out_cols = np.array([column[o] for o in cls.outputs]
+                            + ([column[o] for o in ROTOR_TRACE]
+                               if comp.actuator == "rotors" else []), dtype=np.int64)
         outputs = [np.zeros((m, N_ACC)), np.full((m, n_rows, len(names)), np.nan),
-                   np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m, dtype=np.int64)]
+                   np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m, dtype=np.int64),
+                   np.full((m, ROTOR_OUT.size), np.nan)]
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
                    p["n_steps"], p["control_every"], p["transient"]]
-        calls.append((build_kernel(Composition(name)), m, per_run, (trace_every, out_cols),
-                      outputs))
+        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols), outputs))
     _run_calls(calls)
     for idx, call in zip(groups.values(), calls):
-        g_acc, g_trace, g_status, g_t_end, g_rows = call[4]
+        g_acc, g_trace, g_status, g_t_end, g_rows, g_rot = call[4]
         acc[idx], status[idx], t_end[idx], rows[idx] = g_acc, g_status, g_t_end, g_rows
+        rot[idx] = g_rot
         if n_rows:
             trace[idx] = g_trace
     dt = np.array([s.dt for s in scenarios])
@@ -375,7 +386,7 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
         controllers=controllers,
         status=np.array([STATUS[c] for c in status], dtype=object),
         t_end=t_end,
-        metrics=finalize(acc, dt, step_like),
+        metrics=finalize(acc, dt, step_like, rot),
         traces=trace if traces else None,
         trace_rows=rows,
         trace_names=names,

@@ -31,6 +31,7 @@ from ..model.state import CHANNELS
 from ..observers import reach_time, reachable_range, sign_coefficient
 from .hover import hover_disturbance
 from .numeric import NUMERIC_ERRORS, not_computable
+from .rotors import hover_trim
 
 __all__ = ["position_loop", "attitude_loop", "observer_linearisation", "reach_time_expr",
            "reach_time", "reachable_range", "ultimate_bound", "observer_residual", "check"]
@@ -371,8 +372,12 @@ def check(scenario, trace=None):
             f"settles within {r / att.c:.4g} rad (tilt limit {scenario.divergence.tilt:.4g})",
             bounds[ch]))
 
+    trim = hover_trim(scenario)
+    if trim is not None:
+        conditions += _rotor_conditions(trim, scenario)
     return {
         "scenario": scenario.name,
+        "rotors": trim,
         "identities": _identities(),
         "conditions": conditions,
         "observer": observer,
@@ -384,6 +389,31 @@ def check(scenario, trace=None):
                          "r_star": r_star, "ultimate_bounds": bounds},
         "required": {"constant": req["constant"], "amplitude": req["amplitude"]},
     }
+
+
+def _rotor_conditions(trim, scenario):
+    """Hover with the faulty rotors (:func:`ftcanalysis.analysis.rotors.hover_trim`)."""
+    tmax = scenario.vehicle.rotors.thrust_max
+    m, g, e, T = sp.symbols("m g e_i T_max", positive=True)
+    cells = ", ".join(f"{i + 1}: " + ("cannot deliver" if c is None else
+                                      f"{c:.4g} N (margin {trim['margin'][i]:.4g} N)")
+                      for i, c in enumerate(trim["commanded"]))
+    out = [_cond("rotors.hover_trim", trim["feasible"], sp.LessThan(m * g / (4 * e), T),
+                 f"hover needs m g / 4 = {trim['hover_thrust']:.4g} N delivered by each rotor; "
+                 f"commands (limit {tmax:g} N): {cells}",
+                 {"hover_thrust": trim["hover_thrust"], "commanded": trim["commanded"],
+                  "margin": trim["margin"]})]
+    if trim["lost"]:
+        lost = ", ".join(str(i) for i in trim["lost"])
+        yaw = trim["yaw_moment"]
+        out.append(_cond(
+            "rotors.yaw", False, sp.Eq(sp.Symbol("tau_psi"), 0),
+            f"rotor {lost} lost: the other rotors give m g and zero roll and pitch moments "
+            + (f"only with a yaw moment of {yaw:.4g} N·m, which nothing cancels: the vehicle "
+               "cannot hold its yaw" if yaw is not None else
+               "only beyond their limits: the vehicle cannot hover"),
+            {"lost": trim["lost"], "yaw_moment": yaw}))
+    return out
 
 
 @functools.lru_cache(maxsize=None)
