@@ -28,8 +28,13 @@ def _steps(result):
     return float(sum(np.round(result.t_end / np.array([s.dt for s in result.scenarios]))))
 
 
-def batch_rate(n, duration, repeats):
-    scenarios = [load_scenario(SCENARIO, [f"duration={duration}"])] * n
+#: The rotor chain of the side-by-side column: x rotors far from their limits, 20 ms lag.
+ROTORS = ['vehicle.rotors.layout="x"', "vehicle.rotors.thrust_max=1000",
+          "vehicle.rotors.time_constant=0.02"]
+
+
+def batch_rate(n, duration, repeats, overrides=()):
+    scenarios = [load_scenario(SCENARIO, [f"duration={duration}", *overrides])] * n
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -83,12 +88,19 @@ def main():
     args = ap.parse_args()
     simulate(load_scenario(SCENARIO, ["duration=0.1"]), CONTROLLER)   # compile / load cache
 
-    print(f"batch throughput, {CONTROLLER} on {SCENARIO}, dt = 1 ms")
-    print(f"{'n':>7}  {'duration[s]':>11}  {'wall[s]':>8}  {'scenario-steps/s':>16}")
+    simulate(load_scenario(SCENARIO, ["duration=0.1", *ROTORS]), CONTROLLER)
+
+    print(f"batch throughput, {CONTROLLER} on {SCENARIO}, dt = 1 ms; with the rotor chain "
+          "(x mixer, limits, 20 ms motor lag) side by side")
+    print(f"{'n':>7}  {'duration[s]':>11}  {'wall[s]':>8}  {'scenario-steps/s':>16}  "
+          f"{'with rotors':>16}  {'ratio':>6}")
     for n in (int(v) for v in args.sizes.split(",")):
         duration = 40.0 if n < 1000 else args.batch_duration
-        rate, wall = batch_rate(n, duration, repeats=3 if n <= 100 else 1)
-        print(f"{n:>7}  {duration:>11g}  {wall:>8.3f}  {rate:>16,.0f}")
+        repeats = 3 if n <= 100 else 1
+        rate, wall = batch_rate(n, duration, repeats)
+        with_rotors, _ = batch_rate(n, duration, repeats, ROTORS)
+        print(f"{n:>7}  {duration:>11g}  {wall:>8.3f}  {rate:>16,.0f}  {with_rotors:>16,.0f}  "
+              f"{with_rotors / rate:>6.3f}")
     if args.skip_references:
         return
     d = args.reference_duration

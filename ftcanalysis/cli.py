@@ -64,8 +64,11 @@ def _parser():
     p.add_argument("--scenario", action="append", dest="scenarios", metavar="S",
                    help="built-in name or scenario TOML file (repeatable; default: the paper "
                         "study)")
+    p.add_argument("--study", choices=("paper", "rotors"), default=None,
+                   help="the scenarios: paper (default: the paper's study) or rotors "
+                        "(rotor-loss, rotor-out)")
     p.add_argument("--out", metavar="DIR", default=None,
-                   help="output folder (default reports/paper)")
+                   help="output folder (default reports/STUDY)")
     _add_set(p, help="override a key in every scenario")
     p.add_argument("--force", action="store_true",
                    help="write into --out even if it holds files other than a previous report")
@@ -482,7 +485,8 @@ def _cmd_linear(args):
               if m["linear_model"] and m["at_faults"]["rho"] != 1.0]
     if faulty:
         print("\nloops at the scenario's faults (rho L, rho: effectiveness of the channel's "
-              "actuator; biases do not change a linear margin):")
+              "actuator, with vehicle.rotors the diagonal of M diag(e) M^-1 times faults.rho; "
+              "biases do not change a linear margin):")
         print(_table(["channel", "controller", "rho", "GM", "GM_low", "PM[deg]", "w_c[rad/s]",
                       "DM[s]", "Ms"], faulty))
     print()
@@ -503,11 +507,13 @@ def _cmd_report(args):
 
     from ._config import ConfigError
     from ._output import REPORT_FILES, check_out_dir
-    from .report import DEFAULT_SCENARIOS, render_report, run_study, summary_rows
+    from .report import STUDIES, render_report, run_study, summary_rows
     from .scenarios import load_scenario, parse_overrides
 
+    if args.study and args.scenarios:
+        raise ConfigError(["--study, --scenario: choose one"])
     scenarios, problems = [], []
-    for name in args.scenarios or DEFAULT_SCENARIOS:
+    for name in args.scenarios or STUDIES[args.study or "paper"]:
         try:                      # collect every scenario's problems before stopping
             scenarios.append(load_scenario(name, args.overrides))
         except ConfigError as exc:
@@ -528,7 +534,7 @@ def _cmd_report(args):
         scenarios += [load_scenario(r, args.overrides) for r in READINGS if r not in names]
         scenarios += [s for s in tuned_scenarios(tuned, parse_overrides(args.overrides))
                       if s.name not in names]
-    out = args.out or os.path.join("reports", "paper")
+    out = args.out or os.path.join("reports", args.study or "paper")
     check_out_dir(out, REPORT_FILES, args.force)
 
     def say(message):

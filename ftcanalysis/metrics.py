@@ -202,7 +202,7 @@ def finalize(acc, dt, step_like, rotors=None):
     return {name: out[name] for name in METRIC_NAMES}
 
 
-def from_traces(t, err, U, dt, transient, step_like=False):
+def from_traces(t, err, U, dt, transient, step_like=False, rotors=None):
     """The same metrics from the traces of one run (NumPy reference of the streaming form).
 
     Parameters
@@ -217,12 +217,23 @@ def from_traces(t, err, U, dt, transient, step_like=False):
         Sample period and start of the steady part (s).
     step_like : bool
         Whether the reference is a set-point.
+    rotors : (ndarray, ndarray, float), optional
+        Delivered and commanded rotor thrusts (each shape (k, 4), N) and ``thrust_max`` (N),
+        for runs with ``vehicle.rotors`` (the rotor metrics are NaN without).
 
     Returns
     -------
     dict of str to float
     """
     out = {}
+    for i in range(4):
+        if rotors is None:
+            out[f"rotor_saturated_fraction_{i + 1}"] = out[f"rotor_thrust_peak_{i + 1}"] = np.nan
+            continue
+        T, T_cmd, tmax = rotors
+        out[f"rotor_saturated_fraction_{i + 1}"] = float(
+            np.mean((T_cmd[:, i] < 0.0) | (T_cmd[:, i] > tmax)))
+        out[f"rotor_thrust_peak_{i + 1}"] = float(np.max(T[:, i]))
     for prefix, mask in (("", np.ones_like(t, dtype=bool)), (AFTER, t >= transient)):
         e, u = err[mask], U[mask]
         ok = len(e) > 0

@@ -158,7 +158,8 @@ def test_every_builtin_scenario_equals_the_reference_results():
     Reference: ``tests/data/compare_reference.json``, ``ftc compare --json`` of every built-in
     scenario. It was first written by the integer-coded kernel of commit 3b6d6ff, which the
     kernel per composition matched to the bit; it was rewritten once, when the command filter
-    was made to start at the measured attitude (issue 12), the only intended change of results.
+    was made to start at the measured attitude (issue 12), the only intended change of results;
+    rotor-loss and rotor-out were added with the rotor chain (issue 11).
     Tolerance 1e-12 relative.
     """
     ref = json.loads((Path(__file__).parent / "data" / "compare_reference.json").read_text())
@@ -173,13 +174,20 @@ def test_every_builtin_scenario_equals_the_reference_results():
 
 def _assert_close(got, want, where):
     if isinstance(want, dict):
-        assert set(got) == set(want), where
+        # metrics added since the reference (the rotor metrics) do not apply to its runs
+        assert set(want) <= set(got), where
+        for k in set(got) - set(want):
+            assert _all_none(got[k]), f"{where}.{k}"
         for k in want:
             _assert_close(got[k], want[k], f"{where}.{k}")
     elif want is None:
         assert got is None, where
     else:
         assert got == pytest.approx(want, rel=1e-12, abs=0), where
+
+
+def _all_none(doc):
+    return all(_all_none(v) for v in doc.values()) if isinstance(doc, dict) else doc is None
 
 
 def test_control_rate_holds_the_commands_between_control_instants():

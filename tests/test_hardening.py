@@ -48,7 +48,7 @@ def test_extreme_scenarios_end_ok_or_diverged_with_finite_metrics(name):
         assert 0 <= r.t_end[i] <= s.duration + 1e-9
         if r.status[i] == "ok":
             for m in METRIC_NAMES:
-                if not m.startswith(("overshoot", "settling", "rise")):
+                if not m.startswith(("overshoot", "settling", "rise", "rotor_")):
                     assert np.isfinite(r.metrics[m][i]), (name, r.controllers[i], m)
         json.dumps(r.run_json(i), allow_nan=True)
 

@@ -156,3 +156,22 @@ def test_rotor_faults_need_rotors(capsys):
     assert main(["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
                  'faults.rotor=[{rotor = 1, kind = "off"}]']) == 2
     assert "faults.rotor: needs vehicle.rotors (layout x or plus)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("layout, expect", [("x", [0.925] * 4),
+                                            ("plus", [0.925, 1.0, 0.85, 0.925])])
+def test_rotor_effectiveness_seen_by_each_virtual_input(layout, expect, capsys):
+    """Rotor 1 at 0.7: the diagonal of M diag(e) M^-1 is (0.7 + 3) / 4 for every input of the x
+    layout; in the plus layout roll does not use rotor 1 and pitch uses rotors 1 and 3,
+    (0.7 + 1) / 2. ``ftc linear`` takes it as each loop's rho at the faults."""
+    from ftcanalysis.analysis.rotors import channel_effectiveness
+
+    override = [f'vehicle.rotors.layout="{layout}"']
+    s = load_scenario("rotor-loss", override)
+    assert channel_effectiveness(s) == pytest.approx(expect, abs=1e-12)
+    assert main(["linear", "--scenario", "rotor-loss", "--set", override[0], "--json"]) == 0
+    import json
+
+    loops = json.loads(capsys.readouterr().out)["loops"]
+    assert loops["roll"]["pid"]["at_faults"]["rho"] == pytest.approx(expect[1], abs=1e-12)
+    assert loops["pitch"]["pid"]["at_faults"]["rho"] == pytest.approx(expect[2], abs=1e-12)

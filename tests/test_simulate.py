@@ -5,7 +5,8 @@ import pytest
 from conftest import position_rmse
 from scipy.integrate import solve_ivp
 
-from ftcanalysis.metrics import METRIC_NAMES, from_traces
+from ftcanalysis.kernel import ROTOR_TRACE
+from ftcanalysis.metrics import METRIC_NAMES, ROTOR_METRICS, from_traces
 from ftcanalysis.model.state import CHANNELS, N_STATES, STATE_NAMES
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import TRACE_NAMES, closed_loop_step, compare, simulate
@@ -52,7 +53,8 @@ def test_batch_equals_runs_one_at_a_time():
 
 
 def test_streamed_metrics_equal_metrics_from_traces():
-    for name, ctrl in (("paper-fault-accel", "ndo-smc"), ("step-nominal", "pid")):
+    for name, ctrl in (("paper-fault-accel", "ndo-smc"), ("step-nominal", "pid"),
+                       ("rotor-loss", "pid"), ("rotor-loss", "smc")):
         scenario = load_scenario(name, ["duration=12.0"])
         r = simulate(scenario, ctrl, traces=True, trace_every=1)
         # metrics cover the control instants before the end; the trace adds the final one
@@ -61,8 +63,14 @@ def test_streamed_metrics_equal_metrics_from_traces():
                                tr["z_ref"] - tr["z"], tr["roll_cmd"] - tr["roll"],
                                tr["pitch_cmd"] - tr["pitch"], tr["yaw_cmd"] - tr["yaw"]])
         U = np.column_stack([tr[f"U{i}"] for i in range(1, 5)])
+        rotors = None
+        if "T1" in tr:          # the run's steps (it may diverge before the end)
+            k = int(round(r.t_end[0] / scenario.dt))
+            rotors = (np.column_stack([tr[f"T{i}"][:k] for i in range(1, 5)]),
+                      np.column_stack([tr[f"T{i}_cmd"][:k] for i in range(1, 5)]),
+                      scenario.vehicle.rotors.thrust_max)
         ref = from_traces(tr["t"], err, U, scenario.dt, scenario.transient,
-                          step_like=scenario.trajectory.kind == "hover")
+                          step_like=scenario.trajectory.kind == "hover", rotors=rotors)
         for key in METRIC_NAMES:
             np.testing.assert_allclose(r.metrics[key][0], ref[key], rtol=1e-9, atol=1e-12,
                                        equal_nan=True, err_msg=f"{name} {key}")
@@ -152,8 +160,18 @@ def test_trace_columns_and_nan_free_ok_runs():
     for name in r.trace_names:
         assert np.all(np.isfinite(tr[name])), name
     for name in METRIC_NAMES:
-        if not name.startswith(("overshoot", "settling", "rise", "after_transient")):
+        if not name.startswith(("overshoot", "settling", "rise", "after_transient", "rotor_")):
             assert np.isfinite(r.metrics[name][0]), name
+        if name.startswith("rotor_"):       # no vehicle.rotors: the rotor metrics do not apply
+            assert np.isnan(r.metrics[name][0]), name
+    rotors = simulate(load_scenario("rotor-loss", ["duration=3.0"]), "ndo-smc", traces=True)
+    names = rotors.trace_names
+    assert names[:len(TRACE_NAMES)] == TRACE_NAMES and names[-len(ROTOR_TRACE):] == ROTOR_TRACE
+    tr = rotors.trace(0)
+    for name in rotors.trace_names:
+        assert np.all(np.isfinite(tr[name])), name
+    for name in ROTOR_METRICS:
+        assert np.isfinite(rotors.metrics[name][0]), name
 
 
 @pytest.mark.parametrize("controller", ["pid", "smc", "ndo-smc"])

@@ -11,7 +11,8 @@ needs, after the fault's onset:
   ``D = d_c / kappa``.
 
 Sinusoids and noise add an oscillating part whose amplitude scales with the same factor
-(``1 / rho_i`` or ``1 / kappa``). Noise counts as three times its RMS.
+(``1 / rho_i`` or ``1 / kappa``). Noise counts as three times its RMS. Rotor faults (with
+``vehicle.rotors``) add the constant disturbance of their hover trim.
 """
 
 import numpy as np
@@ -21,6 +22,35 @@ from ..model.state import CHANNEL_INDEX, CHANNELS
 __all__ = ["hover_disturbance", "NOISE_PEAK_FACTOR"]
 
 NOISE_PEAK_FACTOR = 3.0
+
+
+def _rotor_disturbance(scenario):
+    """The constant lumped disturbance of the rotor faults at hover (added to the others).
+
+    Hover needs each rotor to deliver ``m g / 4``; a rotor at effectiveness ``e`` is commanded
+    ``m g / (4 e)``, so the commanded virtual inputs are ``U = M T_cmd`` where the nominal model
+    expects ``(m g, 0, 0, 0)``: ``D = b ((m g, 0, 0, 0) - U)`` (per unit mass or inertia). A
+    rotor that cannot deliver its share makes the channels it cannot balance ``inf`` (yaw, for
+    a stopped rotor; every attitude channel and z when even the others cannot hover).
+    """
+    from ..model.rotors import mixer
+    from .rotors import hover_trim
+
+    out = np.zeros(6)
+    trim = hover_trim(scenario)
+    if trim is None or not scenario.faults.rotor:
+        return out
+    v = scenario.vehicle
+    if trim["lost"]:
+        if trim["yaw_moment"] is None:
+            out[2:] = np.inf
+        else:
+            out[5] = np.inf
+        return out
+    U = mixer(v.rotors) @ np.array(trim["commanded"], dtype=float)
+    out[2] = (v.mass * v.g - U[0]) / v.mass
+    out[3:] = -U[1:] / np.array([v.Ix, v.Iy, v.Iz])
+    return out
 
 
 def hover_disturbance(scenario):
@@ -66,6 +96,7 @@ def hover_disturbance(scenario):
             scale[ch] = 1.0 / rho[1 + j] if rho[1 + j] > 0 else np.inf
             total = bias[1 + j] / inertia[j] + d_const[ch]
             const[ch] = total * scale[ch] if total != 0 else 0.0
+    const += _rotor_disturbance(scenario)
     scale[2] = 1.0 / rho[0] if rho[0] > 0 else np.inf
     sinusoids = {c: [(w, a * scale[i]) for w, a in waves[c]] for i, c in enumerate(CHANNELS)}
     return {

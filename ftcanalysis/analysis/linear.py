@@ -39,6 +39,7 @@ from ..model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from ..observers import sign_coefficient
 from .hover import hover_disturbance
 from .numeric import NUMERIC_ERRORS, not_computable
+from .rotors import channel_effectiveness
 
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
            "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
@@ -417,7 +418,7 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps):
     K = controller(ch, name, scenario)
     if K is None:
         return {"linear_model": False, "note": NO_LINEAR_MODEL}
-    rho = float(scenario.faults.rho[ACTUATOR[ch]])
+    rho = float(channel_effectiveness(scenario)[ACTUATOR[ch]])
     label = name.replace("-", "_")
     L = loop(plant, K, name=f"loop_{ch}_{label}")
     cl = closed_loop(plant, K, name=f"closed_loop_{ch}_{label}")
@@ -466,6 +467,7 @@ def fault_margins(scenario, name, cache=None):
 
     ct = _ct()
     cls = get_controller(name)
+    rhos = channel_effectiveness(scenario)
     lin = None
     out = {}
     for ch in CHANNELS:
@@ -475,7 +477,7 @@ def fault_margins(scenario, name, cache=None):
                 law = cls.linearize(scenario, ch) if cls.linearize is not None else None
                 if law is None:
                     continue
-                rho = float(scenario.faults.rho[ACTUATOR[ch]])
+                rho = float(rhos[ACTUATOR[ch]])
                 key = (ch, rho, repr(scenario.vehicle), repr(scenario.command_filter),
                        *((np.shape(m), np.asarray(m, dtype=float).tobytes()) for m in law[:4]))
                 if cache is not None and key in cache:

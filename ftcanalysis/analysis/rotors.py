@@ -17,7 +17,30 @@ import numpy as np
 
 from ..model.rotors import mixer
 
-__all__ = ["hover_trim"]
+__all__ = ["hover_trim", "rotor_effectiveness", "channel_effectiveness"]
+
+
+def rotor_effectiveness(scenario):
+    """What each rotor delivers per unit command at the full extent of its faults (1 healthy,
+    ``e`` for a loss, 0 stopped or stuck: a stuck rotor does not answer commands)."""
+    e = np.ones(4)
+    for f in scenario.faults.rotor:
+        e[f.rotor - 1] *= f.effectiveness if f.kind == "loss" else 0.0
+    return e
+
+
+def channel_effectiveness(scenario):
+    """Effective gain of each virtual input (thrust, roll, pitch, yaw) at the faults.
+
+    The diagonal of ``M diag(e) M^-1`` (the rotors' effectiveness seen by each virtual input;
+    its off-diagonal terms couple the channels) times the virtual-input fault's ``rho``; just
+    ``rho`` without ``vehicle.rotors``.
+    """
+    rho = np.asarray(scenario.faults.rho, dtype=float)
+    if scenario.vehicle.rotors.layout == "none":
+        return rho
+    M = mixer(scenario.vehicle.rotors)
+    return rho * np.diag(M @ np.diag(rotor_effectiveness(scenario)) @ np.linalg.inv(M))
 
 
 def hover_trim(scenario):

@@ -123,7 +123,7 @@ def _events(scenario):
     the run."""
     out = []
     if scenario.faults.any:
-        out.append((scenario.faults.onset, "fault onset", _MARK["fault"]))
+        out.append((scenario.faults.first_onset, "fault onset", _MARK["fault"]))
     starts = sorted({d.start for d in scenario.scaled_disturbances if d.amplitude != 0})
     if starts:
         out.append((starts[0], "disturbances start", _MARK["disturbance"]))
@@ -228,6 +228,9 @@ def scenario_plots(scenario, result):
                      "mean, the dashed line the mean applied input after the fault "
                      "(u = ρ U + α f)." + note, fig))
 
+        if "T1" in result.trace_names and scenario.vehicle.rotors.layout != "none":
+            figs.append(_rotor_figure(scenario, result, traces, names, events, note))
+
         if "ndo-smc" in names:
             k = names.index("ndo-smc")
             tr = traces[k]
@@ -249,6 +252,32 @@ def scenario_plots(scenario, result):
                          "its range and mean per time bin, as for the inputs) against the "
                          "observer's estimate D̂." + note, fig))
     return figs
+
+
+def _rotor_figure(scenario, result, traces, names, events, note):
+    """Delivered rotor thrusts against the limits, one column per controller."""
+    tmax = scenario.vehicle.rotors.thrust_max
+    fig, ax = _figure(4, len(traces), height=1.4, sharex=True)
+    for j, tr in enumerate(traces):
+        c = color(names[j])
+        for r in range(4):
+            a = ax[r, j]
+            tb, lo, hi, mean = _envelope(tr["t"], tr[f"T{r + 1}"])
+            a.fill_between(tb, lo, hi, color=c, alpha=0.3, linewidth=0, label="delivered: range")
+            a.plot(tb, mean, color=c, linewidth=1.0, label="delivered: mean")
+            tb, _, _, cmd = _envelope(tr["t"], tr[f"T{r + 1}_cmd"])
+            a.plot(tb, cmd, color="#000000", linewidth=0.8, linestyle="--",
+                   label="commanded: mean")
+            for limit in (0.0, tmax):
+                a.axhline(limit, color="#a40000", linewidth=0.8, linestyle=":")
+            a.set(ylabel=f"T{r + 1} [N]" if j == 0 else "")
+        ax[0, j].set(title=names[j])
+        ax[3, j].set(xlabel="t [s]")
+        _mark_events(ax[:, j], events)
+    ax[0, 0].legend(loc="best")
+    return (f"Rotor thrusts: delivered (band: range per time bin, line: mean) and commanded "
+            f"(dashed, M⁻¹ U before the limits) against the limits 0 and {tmax:g} N (dotted "
+            "red)." + note, fig)
 
 
 def _thin(x, y, points=2 * BINS):

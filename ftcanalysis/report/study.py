@@ -14,11 +14,13 @@ from ..analysis.linear import linear_analysis
 from ..controllers import controller_names, get_controller
 from ..simulator import compare
 
-__all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "BODE_CHANNELS"]
+__all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "STUDIES", "BODE_CHANNELS"]
 
 #: ``ftc report`` with no --scenario: the paper's two cases and the shipped readings.
 DEFAULT_SCENARIOS = ("paper-nominal", "paper-fault", "paper-fault-accel", "paper-fault-printed",
                      "step-nominal")
+#: The studies ``ftc report --study NAME`` renders: their scenarios.
+STUDIES = {"paper": DEFAULT_SCENARIOS, "rotors": ("rotor-loss", "rotor-out")}
 #: Channels whose loops get Bode plots.
 BODE_CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 TRACE_EVERY = 10
