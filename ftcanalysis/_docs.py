@@ -55,13 +55,16 @@ def outputs_markdown():
     columns of a sweep's ``results.csv`` / ``results.sqlite``, with units."""
     from .columns import metric_meaning, metric_unit, trace_meaning, trace_unit
     from .controllers import get_controller
-    from .kernel import ROTOR_TRACE, TRACE_BASE
+    from .kernel import MEASURED_TRACE, ROTOR_TRACE, TRACE_BASE
     from .metrics import METRIC_NAMES
+    from .wind import WIND_TRACE
 
     extra = [n for n in get_controller("ndo-smc").outputs.names if n not in TRACE_BASE]
-    traces = [[f"`{n}`", trace_unit(n), trace_meaning(n) + (" (runs with vehicle.rotors)"
-                                                             if n in ROTOR_TRACE else "")]
-              for n in TRACE_BASE + tuple(extra) + ROTOR_TRACE]
+    when = {**{n: " (runs with vehicle.rotors)" for n in ROTOR_TRACE},
+            **{n: " (runs with a sensor table)" for n in MEASURED_TRACE},
+            **{n: " (runs with wind)" for n in WIND_TRACE}}
+    traces = [[f"`{n}`", trace_unit(n), trace_meaning(n) + when.get(n, "")]
+              for n in TRACE_BASE + tuple(extra) + ROTOR_TRACE + MEASURED_TRACE + WIND_TRACE]
     metrics = [[f"`{n}`", metric_unit(n), metric_meaning(n)] for n in METRIC_NAMES]
     fixed = [["`case`", "", "index of the case (row of the cartesian product or sample)"],
              ["`<axis key>`", "the key's unit", "one column per axis, named by its scenario "

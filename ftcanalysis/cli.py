@@ -66,7 +66,7 @@ def _parser():
                         "study)")
     p.add_argument("--study", choices=("paper", "rotors"), default=None,
                    help="the scenarios: paper (default: the paper's study) or rotors "
-                        "(rotor-loss, rotor-out)")
+                        "(rotor-loss, rotor-out, gusty-hover, noisy-helix)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default reports/STUDY)")
     _add_set(p, help="override a key in every scenario")

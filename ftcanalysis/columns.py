@@ -58,6 +58,13 @@ def _trace(name):
     m = re.fullmatch(r"u[1-4]", name)
     if m:
         return INPUT_UNITS[name], "applied input after the fault, u = ρ U + α f"
+    m = re.fullmatch(r"(?P<state>\w+)_meas", name)
+    if m:
+        unit, _ = _trace(m.group("state"))
+        return unit, f"{m.group('state')} as the controller read it (sensors: noise, bias, delay)"
+    m = re.fullmatch(r"wind_(?P<c>x|y|z)", name)
+    if m:
+        return "m/s", f"wind velocity along inertial {m.group('c')} (mean and turbulence)"
     m = re.fullmatch(r"T([1-4])(_cmd)?", name)
     if m:
         return "N", (f"rotor {m.group(1)}'s thrust: " + ("commanded, M⁻¹ U (before its limits)"

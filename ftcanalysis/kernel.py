@@ -40,16 +40,20 @@ from .scenarios import DivergenceLimits
 from .controllers import get_controller, source_key
 from .disturbances import evaluate
 from .model.dynamics import VEHICLE, plant_rhs
+from .sensors import MEASURED
+from .wind import WIND_TRACE
 from .model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from .trajectory import N_REF, REFERENCE
 
 __all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "rk4", "STATUS",
-           "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT"]
+           "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT",
+           "MEASURED_TRACE", "ENVIRONMENTS", "rk4_wind"]
 
 #: Run status by code; anything but "ok" is a divergence reason.
 STATUS = ("ok", "non-finite", "tilt-limit", "position-error")
 #: Measurement stages: name -> what the controller reads.
-MEASUREMENTS = {"ideal": "the true plant state"}
+MEASUREMENTS = {"ideal": "the true plant state",
+                "sensors": "noisy, biased, delayed position, attitude and rates (sensors)"}
 #: Trace columns every composition writes; the controller's outputs (``U1..U4``, the attitude
 #: commands, ...) fill the columns of their names.
 TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pitch_cmd",
@@ -57,7 +61,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "4"
+_TEMPLATE_VERSION = "6"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R = STATE.at, REFERENCE.at
@@ -103,23 +107,56 @@ def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d):
 ACTUATORS = {"virtual": "the virtual-input fault only (no rotors)",
              "rotors": "mixer, rotor limits, rotor faults and motor lag (vehicle.rotors), then "
                        "the virtual-input fault"}
+#: Trace columns of the sensor stage: what the controller read (held between control instants).
+MEASURED_TRACE = tuple(f"{n}_meas" for states in MEASURED.values() for n in states)
 #: Trace columns of the rotor stage: delivered and commanded rotor thrusts (N).
 ROTOR_TRACE = tuple(f"T{i}" for i in range(1, 5)) + tuple(f"T{i}_cmd" for i in range(1, 5))
 
 
+@njit(internal=True)
+def rk4_wind(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw):
+    """:func:`rk4` with the wind's drag acceleration ``dw`` (x, y, z; held over the step)
+    added to the disturbances of every stage; ``d`` ends as the disturbances alone."""
+    for i in range(N_STATES):
+        xt[i] = x[i] + 0.5 * dt * k1[i]
+    evaluate(t + 0.5 * dt, table, d)
+    for i in range(3):
+        d[i] += dw[i]
+    plant_rhs(xt, u, d, veh, k2)
+    for i in range(N_STATES):
+        xt[i] = x[i] + 0.5 * dt * k2[i]
+    plant_rhs(xt, u, d, veh, k3)
+    for i in range(N_STATES):
+        xt[i] = x[i] + dt * k3[i]
+    evaluate(t + dt, table, d)
+    for i in range(3):
+        d[i] += dw[i]
+    plant_rhs(xt, u, d, veh, k4)
+    for i in range(3):
+        d[i] -= dw[i]
+    for i in range(N_STATES):
+        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+#: Environment stages: name -> what the vehicle flies in besides the disturbances.
+ENVIRONMENTS = {"still": "still air", "wind": "mean wind and Dryden turbulence (wind)"}
+
+
 @dataclass(frozen=True)
 class Composition:
-    """The components of a run: the controller's registered name, the measurement stage and
-    the actuator stage (:data:`ACTUATORS`)."""
+    """The components of a run: the controller's registered name, the measurement stage
+    (:data:`MEASUREMENTS`), the actuator stage (:data:`ACTUATORS`) and the environment
+    (:data:`ENVIRONMENTS`)."""
 
     controller: str
     measurement: str = "ideal"
     actuator: str = "virtual"
+    environment: str = "still"
 
     def key(self):
         """Hash of the template, the composition and every file that defines its components."""
         text = (f"{_TEMPLATE_VERSION}|{self.controller}|{source_key(self.controller)}|"
-                f"{self.measurement}|{self.actuator}")
+                f"{self.measurement}|{self.actuator}|{self.environment}")
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -133,8 +170,10 @@ from ftcanalysis._jit import cached_njit, njit
 from ftcanalysis.controllers import get_controller
 from ftcanalysis.disturbances import evaluate
 from ftcanalysis.faults import apply_fault, rotor_chain
-from ftcanalysis.kernel import diverged, rk4
+from ftcanalysis.kernel import diverged, rk4, rk4_wind
+from ftcanalysis.wind import start_wind, wind_step
 from ftcanalysis.metrics import accumulate
+from ftcanalysis.sensors import history, measure, start_sensors
 from ftcanalysis.model.dynamics import drift, plant_rhs
 from ftcanalysis.trajectory import reference
 
@@ -146,8 +185,8 @@ N_OUT = {n_out}
 
 @cached_njit()
 def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
-              n_steps_runs, control_every_runs, transient_runs, every, out_cols, acc_runs,
-              trace_runs, status, t_end, rows_written, rotor_runs):
+              n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, every, out_cols,
+              acc_runs, trace_runs, status, t_end, rows_written, rotor_runs):
     cs = np.empty(N_CSTATE)
     out = np.empty(N_OUT)
     ref = np.empty({n_ref})
@@ -159,6 +198,8 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
     k1, k2, k3, k4, xt = (np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES),
                           np.empty(N_STATES), np.empty(N_STATES))
     Tc, Tr, Ud = np.zeros(4), np.zeros(4), np.zeros(4)
+    y = np.empty(N_STATES)
+    W, dw, wz = np.zeros(3), np.zeros(3), np.zeros(5)
 {generic_alloc}    for r in range(x0.shape[0]):
         x = x0[r].copy()
         veh, fp, tp, p = veh_runs[r], fp_runs[r], tp_runs[r], p_runs[r]
@@ -174,7 +215,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
         t_stop = n_steps * dt
         dt_control = dt * control_every
         evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
-{rotor_init}        for k in range(n_steps + 1):
+{rotor_init}{measure_init}{wind_init}        for k in range(n_steps + 1):
             t = k * dt
             reference(t, tp, ref)
             code = diverged(x, ref, lim[{l_tilt}], lim[{l_bound}])
@@ -183,8 +224,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                 break
             last = k == n_steps   # the final instant is traced, not counted in the metrics
             if k % control_every == 0:
-                y = x             # measurement stage: {measurement}
-                control_step(t, y, ref, cs, p, veh, dt_control, out)
+{measure}                control_step(t, y, ref, cs, p, veh, dt_control, out)
 {copy_u}{actuate}            if not last:
                 for i in range(3):
                     err[i] = ref[{r_x} + i] - x[{s_x} + i]
@@ -193,7 +233,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                     u_prev[i] = U[i]
             elif not tracing:
                 break
-            plant_rhs(x, u, d, veh, k1)
+{wind_pre}            plant_rhs(x, u, d, veh, k1)
             if tracing and k % every == 0 and rows < trace.shape[0]:
                 row = trace[rows]
                 row[{c_t}] = t
@@ -207,9 +247,9 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                     row[out_cols[j]] = out[j]
 {lumped}                for i in range(6):
                     row[{c_dext} + i] = d[i]
-{rotor_trace}                rows += 1
+{rotor_trace}{measure_trace}{wind_trace}                rows += 1
             if not last:
-                rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)
+{step}
         status[r], t_end[r], rows_written[r] = code, t_stop, rows
 '''
 
@@ -231,6 +271,24 @@ _ROTOR_INIT = '''        tau = veh[{v_tau}]
         rot = rotor_runs[r]
         rot[:] = 0.0
 '''
+_MEASURE = {
+    "ideal": "                y = x             # measurement stage: the true state\n",
+    "sensors": "                measure(x, sp, hist, k // control_every, y)\n",
+}
+_MEASURE_INIT = '''        sp = sp_runs[r]
+        start_sensors(sp)
+        hist = history(sp, N_STATES)
+'''
+_WIND_INIT = '''        wp = wp_runs[r]
+        start_wind(wp, wz)
+'''
+_WIND_PRE = '''            wind_step(wp, wz, dt, k == 0, W)
+            for i in range(3):
+                dw[i] = veh[{v_k1} + i] / veh[{v_m}] * W[i]
+                d[i] += dw[i]
+'''
+_STEP = {"still": "                rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)\n",
+         "wind": "                rk4_wind(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw)\n"}
 _ROTOR_TRACE = '''                for i in range(4):
                     row[out_cols[N_OUT + i]] = Tr[i]
                     row[out_cols[N_OUT + 4 + i]] = Tc[i]
@@ -261,7 +319,23 @@ def _source(comp):
     errors = "".join(f"                err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
                      for j, a in enumerate(("roll", "pitch", "yaw")))
     rotors = comp.actuator == "rotors"
+    sensors = comp.measurement == "sensors"
+    offset = len(ROTOR_TRACE) if rotors else 0
+    measure_trace = "".join(
+        f"                row[out_cols[N_OUT + {offset + j}]] = y[{STATE[n[:-5]]}]\n"
+        for j, n in enumerate(MEASURED_TRACE)) if sensors else ""
+    wind = comp.environment == "wind"
+    offset += len(MEASURED_TRACE) if sensors else 0
+    wind_trace = "".join(f"                row[out_cols[N_OUT + {offset + j}]] = W[{j}]\n"
+                         for j in range(len(WIND_TRACE))) if wind else ""
     return _SOURCE.format(
+        wind_init=_WIND_INIT if wind else "",
+        wind_pre=(_WIND_PRE.format(v_k1=VEHICLE["K1"], v_m=VEHICLE["mass"]) if wind else ""),
+        wind_trace=wind_trace,
+        step=_STEP[comp.environment],
+        measure=_MEASURE[comp.measurement],
+        measure_init=_MEASURE_INIT if sensors else "",
+        measure_trace=measure_trace,
         label=(f"controller {comp.controller!r}, measurement {comp.measurement!r}, actuator "
                f"{comp.actuator!r}"),
         actuate=_ACTUATE[comp.actuator].format(r_steps=ROTOR_OUT["steps"],
@@ -269,7 +343,7 @@ def _source(comp):
                                                r_peak=ROTOR_OUT["peak_1"]),
         rotor_init=_ROTOR_INIT.format(v_tau=VEHICLE["rotors_time_constant"]) if rotors else "",
         rotor_trace=_ROTOR_TRACE if rotors else "",
-        controller=comp.controller, measurement=MEASUREMENTS[comp.measurement],
+        controller=comp.controller,
         n_states=N_STATES, n_cstate=cls.state.size, n_out=o.size, n_ref=N_REF,
         generic_alloc=("    f = np.empty(6)\n" if virtual
                        else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
@@ -337,6 +411,8 @@ def kernel_path(comp):
         raise ValueError(f"unknown measurement stage {comp.measurement!r}")
     if comp.actuator not in ACTUATORS:
         raise ValueError(f"unknown actuator stage {comp.actuator!r}")
+    if comp.environment not in ENVIRONMENTS:
+        raise ValueError(f"unknown environment {comp.environment!r}")
     source = _source(comp)
     failed = None
     try:

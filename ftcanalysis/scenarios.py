@@ -28,6 +28,8 @@ from .controllers import ControllerTable
 from .disturbances import Disturbance
 from .faults import FaultSpec
 from .params import CommandFilter, VehicleParams, param
+from .sensors import MAX_DELAY_STEPS, SensorSpec
+from .wind import WindSpec
 from .trajectory import TrajectorySpec
 
 __all__ = ["Scenario", "DivergenceLimits", "ControlSpec", "BUILTINS", "builtin_names",
@@ -73,6 +75,8 @@ class Scenario:
     controllers: ControllerTable = field(default_factory=ControllerTable)
     control: ControlSpec = field(default_factory=ControlSpec)
     command_filter: CommandFilter = field(default_factory=CommandFilter)
+    sensors: SensorSpec = field(default_factory=SensorSpec)
+    wind: WindSpec = field(default_factory=WindSpec)
     divergence: DivergenceLimits = field(default_factory=DivergenceLimits)
 
     @property
@@ -157,6 +161,18 @@ BUILTINS.update({
                        "vehicle": {"rotors": _ROTORS}, "transient": 10.0,
                        "faults": {"rotor": [{"rotor": 1, "kind": "loss", "effectiveness": 0.7,
                                              "onset": 5.0}]}}),
+    "gusty-hover": ("hover at (0, 0, 1) m in a 3 m/s wind along x with moderate Dryden "
+                    "turbulence (sigma 1.5, 1.5, 0.75 m/s; L 200, 200, 50 m; V 5 m/s)",
+                    {"duration": 40.0,
+                     "trajectory": {"kind": "hover", "position": [0.0, 0.0, 1.0]},
+                     "wind": {"kind": "dryden", "mean": [3.0, 0.0, 0.0],
+                              "sigma": [1.5, 1.5, 0.75], "length": [200.0, 200.0, 50.0],
+                              "airspeed": 5.0}}),
+    "noisy-helix": ("the paper's helix with noisy sensors: position 1 cm, attitude 0.5 deg, "
+                    "rates 1 deg/s (standard deviations per axis)",
+                    {"sensors": {"position": {"noise": [0.01, 0.01, 0.01]},
+                                 "attitude": {"noise": [0.0087, 0.0087, 0.0087]},
+                                 "rates": {"noise": [0.0175, 0.0175, 0.0175]}}}),
     "rotor-out": ("hover at (0, 0, 1) m on an x quadrotor whose rotor 1 stops at 5 s",
                   {"vehicle": {"rotors": _ROTORS}, "duration": 20.0,
                    "trajectory": {"kind": "hover", "position": [0.0, 0.0, 1.0]},
@@ -320,6 +336,18 @@ def _cross_check(s):
                          f"{s.vehicle.mass * s.vehicle.g:.4g} N: must be above "
                          f"{s.vehicle.mass * s.vehicle.g / 4:.4g} N"))
     from .faults import MAX_ROTOR_FAULTS
+
+    dt_control = s.dt * s.control_every if not problems else s.dt   # (a valid control rate)
+    for table in ("position", "attitude", "rates") if not problems else ():
+        delay = getattr(s.sensors, table).delay
+        steps = delay / dt_control
+        if steps > MAX_DELAY_STEPS:
+            problems.append((f"sensors.{table}.delay", f"at most {MAX_DELAY_STEPS} control "
+                                                       f"periods (got {steps:.6g})"))
+        elif abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+            problems.append((f"sensors.{table}.delay",
+                             f"must be a whole number of control periods of {dt_control:g} s "
+                             f"(got {delay:g} s: {steps:.6g} periods)"))
 
     if s.faults.rotor and rotors.layout == "none":
         problems.append(("faults.rotor", "needs vehicle.rotors (layout x or plus)"))

@@ -22,12 +22,14 @@ from ._output import write_atomic
 from .controllers import get_controller
 from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
 from .faults import apply_fault
-from .kernel import LIMITS, ROTOR_OUT, ROTOR_TRACE, STATUS, TRACE_BASE, Composition, build_kernel
+from .kernel import (LIMITS, MEASURED_TRACE, ROTOR_OUT, ROTOR_TRACE, STATUS, TRACE_BASE,
+                     Composition, build_kernel)
 from .metrics import N_ACC, finalize, nested
 from .model.dynamics import plant_rhs
 from .model.state import N_STATES
 from .scenarios import Scenario
 from .trajectory import N_REF, reference
+from .wind import WIND_TRACE
 
 __all__ = ["simulate", "compare", "SimResult", "STATUS", "TRACE_NAMES", "closed_loop_step",
            "trace_names"]
@@ -40,10 +42,12 @@ TRACE_NAMES = TRACE_BASE
 AUTO_TRACE_RUNS = 16
 
 
-def trace_names(controllers, rotors=False):
+def trace_names(controllers, rotors=False, sensors=False, wind=False):
     """Trace columns of a batch of the named controllers: :data:`TRACE_NAMES`, then every
     other output of the controllers, in order of first appearance, then with ``rotors`` (a run
-    of the batch has ``vehicle.rotors``) the rotor thrusts :data:`ROTOR_TRACE`."""
+    of the batch has ``vehicle.rotors``) the rotor thrusts :data:`ROTOR_TRACE`, then with
+    ``sensors`` (a run has sensors) what the controllers read, :data:`MEASURED_TRACE`, then
+    with ``wind`` the wind velocity :data:`~ftcanalysis.wind.WIND_TRACE`."""
     names = list(TRACE_NAMES)
     seen = set(names)
     for c in dict.fromkeys(controllers):
@@ -51,7 +55,18 @@ def trace_names(controllers, rotors=False):
             if n not in seen:
                 seen.add(n)
                 names.append(n)
-    return tuple(names) + (ROTOR_TRACE if rotors else ())
+    return (tuple(names) + (ROTOR_TRACE if rotors else ()) + (MEASURED_TRACE if sensors else ())
+            + (WIND_TRACE if wind else ()))
+
+
+def environment_of(scenario):
+    """The environment stage of a scenario's runs (:data:`ftcanalysis.kernel.ENVIRONMENTS`)."""
+    return "wind" if scenario.wind.on else "still"
+
+
+def measurement_of(scenario):
+    """The measurement stage of a scenario's runs (:data:`ftcanalysis.kernel.MEASUREMENTS`)."""
+    return "sensors" if scenario.sensors.on else "ideal"
 
 
 def actuator_of(scenario):
@@ -238,6 +253,8 @@ def _pack(scenarios, cls):
         n_steps=np.array([s.n_steps for s in scenarios], dtype=np.int64),
         control_every=np.array([s.control_every for s in scenarios], dtype=np.int64),
         transient=np.array([s.steady_from for s in scenarios]),
+        sp=np.array([s.sensors.pack(s.dt * s.control_every, s.seed) for s in scenarios]),
+        wp=np.array([s.wind.pack(s.seed) for s in scenarios]),
     )
 
 
@@ -339,7 +356,10 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     if traces is None:
         traces = n <= AUTO_TRACE_RUNS
     actuators = [actuator_of(s) for s in scenarios]
-    names = trace_names(controllers, rotors="rotors" in actuators)
+    measurements = [measurement_of(s) for s in scenarios]
+    environments = [environment_of(s) for s in scenarios]
+    names = trace_names(controllers, rotors="rotors" in actuators,
+                        sensors="sensors" in measurements, wind="wind" in environments)
     column = {c: j for j, c in enumerate(names)}
     n_steps = np.array([s.n_steps for s in scenarios], dtype=np.int64)
     n_rows = int(n_steps.max()) // trace_every + 1 if traces and n else 0
@@ -356,8 +376,9 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     rows = np.zeros(n, dtype=np.int64)
     rot = np.full((n, ROTOR_OUT.size), np.nan)
     groups = {}
-    for i, (c, a) in enumerate(zip(controllers, actuators)):
-        groups.setdefault(Composition(c, actuator=a), []).append(i)
+    for i, (c, m, a, e) in enumerate(zip(controllers, measurements, actuators, environments)):
+        groups.setdefault(Composition(c, measurement=m, actuator=a, environment=e),
+                          []).append(i)
     calls = []
     for comp, idx in groups.items():
         cls = get_controller(comp.controller)
@@ -365,12 +386,16 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
         m = len(idx)
         out_cols = np.array([column[o] for o in cls.outputs]
                             + ([column[o] for o in ROTOR_TRACE]
-                               if comp.actuator == "rotors" else []), dtype=np.int64)
+                               if comp.actuator == "rotors" else [])
+                            + ([column[o] for o in MEASURED_TRACE]
+                               if comp.measurement == "sensors" else [])
+                            + ([column[o] for o in WIND_TRACE]
+                               if comp.environment == "wind" else []), dtype=np.int64)
         outputs = [np.zeros((m, N_ACC)), np.full((m, n_rows, len(names)), np.nan),
                    np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m, dtype=np.int64),
                    np.full((m, ROTOR_OUT.size), np.nan)]
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
-                   p["n_steps"], p["control_every"], p["transient"]]
+                   p["n_steps"], p["control_every"], p["transient"], p["sp"], p["wp"]]
         calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols), outputs))
     _run_calls(calls)
     for idx, call in zip(groups.values(), calls):

@@ -230,6 +230,10 @@ def scenario_plots(scenario, result):
 
         if "T1" in result.trace_names and scenario.vehicle.rotors.layout != "none":
             figs.append(_rotor_figure(scenario, result, traces, names, events, note))
+        if "wind_x" in result.trace_names and scenario.wind.on:
+            figs.append(_wind_figure(traces[0], events, note))
+        if "x_meas" in result.trace_names and scenario.sensors.on:
+            figs.append(_measured_figure(traces, names, events, note))
 
         if "ndo-smc" in names:
             k = names.index("ndo-smc")
@@ -278,6 +282,42 @@ def _rotor_figure(scenario, result, traces, names, events, note):
     return (f"Rotor thrusts: delivered (band: range per time bin, line: mean) and commanded "
             f"(dashed, M⁻¹ U before the limits) against the limits 0 and {tmax:g} N (dotted "
             "red)." + note, fig)
+
+
+def _wind_figure(tr, events, note):
+    """The wind velocity (the same for every controller: it does not depend on the flight)."""
+    fig, ax = _figure(3, sharex=True, height=1.4)
+    for r, ch in enumerate("xyz"):
+        tb, lo, hi, mean = _envelope(tr["t"], tr[f"wind_{ch}"])
+        ax[r, 0].fill_between(tb, lo, hi, color="#777777", alpha=0.3, linewidth=0,
+                              label="range")
+        ax[r, 0].plot(tb, mean, color="#333333", linewidth=1.0, label="mean")
+        ax[r, 0].set(ylabel=f"wind {ch} [m/s]")
+    _mark_events(ax[:, 0], events)
+    ax[0, 0].legend(loc="best")
+    ax[2, 0].set(xlabel="t [s]")
+    return ("Wind velocity along inertial x, y, z (range and mean per time bin); it acts "
+            "through the linear drag, K W / m." + note, fig)
+
+
+def _measured_figure(traces, names, events, note):
+    """What each controller read minus the true state, for position and attitude."""
+    fig, ax = _figure(3, 2, height=1.4, sharex=True)
+    for n, ch in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
+        a = ax[n % 3, n // 3]
+        for i, tr in enumerate(traces):
+            tb, lo, hi, mean = _envelope(tr["t"], tr[f"{ch}_meas"] - tr[ch])
+            a.fill_between(tb, lo, hi, color=color(names[i]), alpha=0.25, linewidth=0)
+            a.plot(tb, mean, **_kw(names[i]))
+        a.set(ylabel=f"Δ{ch} [{'m' if n < 3 else 'rad'}]")
+        _mark_events([a], events)
+    ax[0, 0].legend(loc="best", ncols=3)
+    ax[2, 0].set(xlabel="t [s]")
+    ax[2, 1].set(xlabel="t [s]")
+    return ("Measured minus true state, Δ = read − true: what each controller read (sensor "
+            "noise, bias and "
+            "delay) against the state it flew; band: range per time bin, line: mean." + note,
+            fig)
 
 
 def _thin(x, y, points=2 * BINS):

@@ -20,7 +20,8 @@ __all__ = ["Study", "run_study", "DEFAULT_SCENARIOS", "STUDIES", "BODE_CHANNELS"
 DEFAULT_SCENARIOS = ("paper-nominal", "paper-fault", "paper-fault-accel", "paper-fault-printed",
                      "step-nominal")
 #: The studies ``ftc report --study NAME`` renders: their scenarios.
-STUDIES = {"paper": DEFAULT_SCENARIOS, "rotors": ("rotor-loss", "rotor-out")}
+STUDIES = {"paper": DEFAULT_SCENARIOS,
+           "rotors": ("rotor-loss", "rotor-out", "gusty-hover", "noisy-helix")}
 #: Channels whose loops get Bode plots.
 BODE_CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 TRACE_EVERY = 10
