@@ -324,3 +324,28 @@ def test_sweep_page_at_400_px(tmp_path):
     assert problems == [] and dialogs == []
     assert counts["scroll_width"] <= 400
     assert counts["figures"] >= 2 and counts["visible_figures"] == counts["figures"]
+
+
+def test_bode_responses_come_from_the_cache_once_computed(tmp_path, monkeypatch):
+    """The frequency responses of the report's first scenario are cached like the linear
+    numbers: a second study of the same scenario builds no python-control loop, and its
+    responses are those computed (through JSON, to the bit)."""
+    import numpy as np
+
+    import ftcanalysis.report.study as study_module
+    from ftcanalysis.scenarios import load_scenario
+
+    monkeypatch.setenv("FTC_CACHE_DIR", str(tmp_path / "cache"))
+    scenario = load_scenario("paper-nominal", ["duration=1.0"])
+    first = study_module.run_study([scenario])
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("linear_analysis called although the responses are cached")
+
+    monkeypatch.setattr(study_module, "linear_analysis", refuse)
+    second = study_module.run_study([scenario])
+    for ch, by in first.bode["loops"].items():
+        for name, response in by.items():
+            for a, b in zip(response, second.bode["loops"][ch][name]):
+                assert np.array_equal(a, b)
+    assert second.linear == first.linear

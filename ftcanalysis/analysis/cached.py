@@ -9,8 +9,8 @@ import json
 
 from .._cache import load_json, store_json
 
-__all__ = ["check", "linear_numbers", "all_hold", "CheckDocument", "LinearDocument",
-           "linear_html"]
+__all__ = ["check", "linear_numbers", "cached_document", "all_hold", "CheckDocument",
+           "LinearDocument", "linear_html"]
 
 
 def _num(v):
@@ -84,7 +84,7 @@ def check(scenario, trace=None, use_cache=True):
 
     if trace is not None:
         return CheckDocument(_plain(compute()))
-    return CheckDocument(_cached("check", scenario, compute, use_cache))
+    return CheckDocument(cached_document("check", scenario, compute, use_cache))
 
 
 def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
@@ -105,14 +105,17 @@ def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
 
         return linear_analysis(scenario, controllers).numbers
 
-    return LinearDocument(_cached("linear", scenario, compute, use_cache, controllers))
+    return LinearDocument(cached_document("linear", scenario, compute, use_cache, controllers))
 
 
 def _plain(doc):
     return json.loads(json.dumps(doc, default=float))
 
 
-def _cached(kind, scenario, compute, use_cache, controllers=None):
+def cached_document(kind, scenario, compute, use_cache=True, controllers=None):
+    """The JSON document ``compute()`` gives for ``scenario`` and ``controllers``, read from
+    the on-disk cache of ``kind`` when it holds one (keyed by the whole scenario, the
+    controllers' sources and the package's source hash), computed and stored otherwise."""
     from ..controllers import controller_names, source_key
 
     names = controller_names() if controllers is None else controllers

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..analysis.cached import check, linear_numbers
+from ..analysis.cached import cached_document, check, linear_numbers
 from ..analysis.linear import linear_analysis
 from ..controllers import controller_names, get_controller
 from ..simulator import compare
@@ -67,14 +67,27 @@ class Study:
 
 
 def _bode(lin):
+    """Frequency responses ``(omega, magnitude dB, phase deg)`` as lists (JSON, cached)."""
     from ..analysis import linear as la
 
     omega = np.logspace(-2, 3, 400)
-    loops = {ch: {name: (omega, *la.bode(L, omega)) for name, L in lin.loops[ch].items()}
+
+    def response(system):
+        return [omega.tolist(), *(np.asarray(v).tolist() for v in la.bode(system, omega))]
+
+    loops = {ch: {name: response(L) for name, L in lin.loops[ch].items()}
              for ch in BODE_CHANNELS}
-    observers = {name: (omega, *la.bode(G, omega)) for name, G in lin.observers.items()
+    observers = {name: response(G) for name, G in lin.observers.items()
                  if lin.numbers["observer"][name]["stable"]}
     return {"loops": loops, "observer": observers}
+
+
+def _arrays(doc):
+    """The cached responses as ``(omega, magnitude, phase)`` tuples of arrays."""
+    return {"loops": {ch: {name: tuple(np.asarray(v) for v in r) for name, r in by.items()}
+                      for ch, by in doc["loops"].items()},
+            "observer": {name: tuple(np.asarray(v) for v in r)
+                         for name, r in doc["observer"].items()}}
 
 
 def run_study(scenarios, progress=None, use_cache=True, controllers=None):
@@ -111,11 +124,16 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None):
         study.checks.append(check(s, use_cache=use_cache))
         t2 = clock()
         say(f"[{i + 1}/{n}] {s.name}: linear analysis")
+        first = None
         if i == 0:      # the first scenario's python-control objects also give the Bode plots
-            first = linear_analysis(s, controllers)
-            study.bode = _bode(first)
+            def responses():
+                nonlocal first
+                first = linear_analysis(s, controllers)
+                return _bode(first)
+
+            study.bode = _arrays(cached_document("bode", s, responses, use_cache, controllers))
         study.linear.append(linear_numbers(s, use_cache=use_cache, controllers=controllers,
-                                           analysis=first if i == 0 else None))
+                                           analysis=first))
         t3 = clock()
         t["simulation"] += t1 - t0
         t["symbolic"] += t2 - t1
