@@ -1,8 +1,11 @@
 """One compiled batch kernel per composition of components (layer L4).
 
 A *composition* is the set of components a run is made of: its controller (any registered
-one) and its measurement stage (``ideal``: the controller reads the true state). The simulator
-groups the runs of a batch by composition and calls one kernel per group.
+one), its measurement stage (``ideal``: the controller reads the true state; ``sensors``: noise,
+bias and delay), its actuator stage (``virtual``: the virtual-input fault only; ``rotors``: the
+mixer, rotor limits, rotor faults and motor lag before it) and its environment (``still`` air or
+``wind``). The simulator groups the runs of a batch by composition and calls one kernel per
+group; a stage that is off generates no code, so the round-one compositions run as before.
 
 Each kernel is **generated source**: a small Python module written into the cache folder, whose
 ``run_batch`` is the time loop with the composition's component functions called by name and
@@ -47,7 +50,7 @@ from .trajectory import N_REF, REFERENCE
 
 __all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "rk4", "STATUS",
            "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT",
-           "MEASURED_TRACE", "ENVIRONMENTS", "rk4_wind"]
+           "MEASURED_TRACE", "ENVIRONMENTS"]
 
 #: Run status by code; anything but "ok" is a divergence reason.
 STATUS = ("ok", "non-finite", "tilt-limit", "position-error")
@@ -82,41 +85,13 @@ def diverged(x, ref, tilt, bound):
 
 
 @njit(internal=True)
-def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d):
-    """One RK4 step of the plant with ``u`` held.
+def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw):
+    """One RK4 step of the plant with ``u`` and the wind's drag acceleration ``dw`` (x, y, z;
+    zeros in still air) held.
 
     ``k1`` must hold F(t, x) on entry; on return ``d`` holds the disturbances at ``t + dt``
-    (the next step's ``d(t)``).
+    (the next step's ``d(t)``, without ``dw``).
     """
-    for i in range(N_STATES):
-        xt[i] = x[i] + 0.5 * dt * k1[i]
-    evaluate(t + 0.5 * dt, table, d)
-    plant_rhs(xt, u, d, veh, k2)
-    for i in range(N_STATES):
-        xt[i] = x[i] + 0.5 * dt * k2[i]
-    plant_rhs(xt, u, d, veh, k3)
-    for i in range(N_STATES):
-        xt[i] = x[i] + dt * k3[i]
-    evaluate(t + dt, table, d)
-    plant_rhs(xt, u, d, veh, k4)
-    for i in range(N_STATES):
-        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-
-
-#: Actuator stages: name -> what lies between the commanded and the delivered inputs.
-ACTUATORS = {"virtual": "the virtual-input fault only (no rotors)",
-             "rotors": "mixer, rotor limits, rotor faults and motor lag (vehicle.rotors), then "
-                       "the virtual-input fault"}
-#: Trace columns of the sensor stage: what the controller read (held between control instants).
-MEASURED_TRACE = tuple(f"{n}_meas" for states in MEASURED.values() for n in states)
-#: Trace columns of the rotor stage: delivered and commanded rotor thrusts (N).
-ROTOR_TRACE = tuple(f"T{i}" for i in range(1, 5)) + tuple(f"T{i}_cmd" for i in range(1, 5))
-
-
-@njit(internal=True)
-def rk4_wind(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw):
-    """:func:`rk4` with the wind's drag acceleration ``dw`` (x, y, z; held over the step)
-    added to the disturbances of every stage; ``d`` ends as the disturbances alone."""
     for i in range(N_STATES):
         xt[i] = x[i] + 0.5 * dt * k1[i]
     evaluate(t + 0.5 * dt, table, d)
@@ -138,6 +113,14 @@ def rk4_wind(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+#: Actuator stages: name -> what lies between the commanded and the delivered inputs.
+ACTUATORS = {"virtual": "the virtual-input fault only (no rotors)",
+             "rotors": "mixer, rotor limits, rotor faults and motor lag (vehicle.rotors), then "
+                       "the virtual-input fault"}
+#: Trace columns of the sensor stage: what the controller read (held between control instants).
+MEASURED_TRACE = tuple(f"{n}_meas" for states in MEASURED.values() for n in states)
+#: Trace columns of the rotor stage: delivered and commanded rotor thrusts (N).
+ROTOR_TRACE = tuple(f"T{i}" for i in range(1, 5)) + tuple(f"T{i}_cmd" for i in range(1, 5))
 #: Environment stages: name -> what the vehicle flies in besides the disturbances.
 ENVIRONMENTS = {"still": "still air", "wind": "mean wind and Dryden turbulence (wind)"}
 
@@ -170,7 +153,7 @@ from ftcanalysis._jit import cached_njit, njit
 from ftcanalysis.controllers import get_controller
 from ftcanalysis.disturbances import evaluate
 from ftcanalysis.faults import apply_fault, rotor_chain
-from ftcanalysis.kernel import diverged, rk4, rk4_wind
+from ftcanalysis.kernel import diverged, rk4
 from ftcanalysis.wind import start_wind, wind_step
 from ftcanalysis.metrics import accumulate
 from ftcanalysis.sensors import history, measure, start_sensors
@@ -249,7 +232,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                     row[{c_dext} + i] = d[i]
 {rotor_trace}{measure_trace}{wind_trace}                rows += 1
             if not last:
-{step}
+                rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw)
         status[r], t_end[r], rows_written[r] = code, t_stop, rows
 '''
 
@@ -287,8 +270,6 @@ _WIND_PRE = '''            wind_step(wp, wz, dt, k == 0, W)
                 dw[i] = veh[{v_k1} + i] / veh[{v_m}] * W[i]
                 d[i] += dw[i]
 '''
-_STEP = {"still": "                rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d)\n",
-         "wind": "                rk4_wind(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw)\n"}
 _ROTOR_TRACE = '''                for i in range(4):
                     row[out_cols[N_OUT + i]] = Tr[i]
                     row[out_cols[N_OUT + 4 + i]] = Tc[i]
@@ -332,7 +313,6 @@ def _source(comp):
         wind_init=_WIND_INIT if wind else "",
         wind_pre=(_WIND_PRE.format(v_k1=VEHICLE["K1"], v_m=VEHICLE["mass"]) if wind else ""),
         wind_trace=wind_trace,
-        step=_STEP[comp.environment],
         measure=_MEASURE[comp.measurement],
         measure_init=_MEASURE_INIT if sensors else "",
         measure_trace=measure_trace,
