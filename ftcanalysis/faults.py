@@ -6,6 +6,7 @@ accelerations when ``bias_units = "acceleration"``) and ``alpha_i`` (``active``)
 on. Before ``onset`` the actuators are healthy.
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,17 @@ class RotorFault:
 
 _ROTOR_FIELDS = ("rotor", "kind", "effectiveness", "value", "profile", "onset", "duration",
                  "period", "duty")
+
+
+@functools.lru_cache(maxsize=1024)
+def _rotor_block(fault):
+    """A rotor fault's slot of :data:`FAULT` (kind and profile as indices of their choices)."""
+    def value(name):
+        v = getattr(fault, name)
+        return (ROTOR_FAULT_KINDS.index(v) if name == "kind" else
+                ROTOR_FAULT_PROFILES.index(v) if name == "profile" else v)
+
+    return np.array([value(n) for n in _ROTOR_FIELDS], dtype=np.float64)
 #: The packed fault: effectiveness rho_1..rho_4, applied bias alpha_i f_i in input units (N, N*m)
 #: and the onset time (s); then the number of rotor faults and :data:`MAX_ROTOR_FAULTS` slots
 #: of their fields (kind and profile as indices of their choices).
@@ -105,17 +117,10 @@ class FaultSpec:
     def pack(self, vehicle: VehicleParams):
         """The :data:`FAULT` vector of the kernels."""
         bias = np.asarray(self.active, dtype=np.float64) * self.bias_input(vehicle)
-        values = {"onset": self.onset, "n_rotor": len(self.rotor)}
-        for i in range(_INPUTS):
-            values[f"rho_{i + 1}"], values[f"bias_{i + 1}"] = self.rho[i], bias[i]
-        for k in range(MAX_ROTOR_FAULTS):
-            f = self.rotor[k] if k < len(self.rotor) else RotorFault()
-            for name in _ROTOR_FIELDS:
-                v = getattr(f, name)
-                values[f"rf{k}_{name}"] = (ROTOR_FAULT_KINDS.index(v) if name == "kind" else
-                                           ROTOR_FAULT_PROFILES.index(v) if name == "profile"
-                                           else v)
-        return np.array([values[n] for n in FAULT], dtype=np.float64)
+        head = np.array([*self.rho, *bias, self.onset, len(self.rotor)], dtype=np.float64)
+        blocks = [_rotor_block(f) for f in self.rotor]
+        blocks += [_rotor_block(RotorFault())] * (MAX_ROTOR_FAULTS - len(blocks))
+        return np.concatenate([head, *blocks])
 
 
 @njit

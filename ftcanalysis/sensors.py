@@ -9,6 +9,7 @@ run from the scenario's seed, so that a run gives the same numbers whatever the 
 any sensor table the measurement stage is ``ideal`` (``y = x``).
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,6 +85,7 @@ _SL, _SLOT = SLOT.at, SLOT.size
 _SEED, _ROWS = SENSORS["seed"], SENSORS["rows"]
 
 
+@functools.lru_cache(maxsize=4096)
 def sensor_seed(seed):
     """A 31-bit seed of numba's generator from a scenario seed (exact in a float64)."""
     return int(np.random.SeedSequence([int(seed), 0x5E4]).generate_state(1)[0] & 0x7FFFFFFF)
