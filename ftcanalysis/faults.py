@@ -75,6 +75,9 @@ ROTOR_FAULT = Layout(_ROTOR_FIELDS)
 _RHO, _BIAS, _ONSET = FAULT["rho_1"], FAULT["bias_1"], FAULT["onset"]
 _N_ROTOR, _RF0 = FAULT["n_rotor"], FAULT["rf0_rotor"]
 _RF, _RF_SIZE = ROTOR_FAULT.at, ROTOR_FAULT.size
+_LOSS, _STUCK = ROTOR_FAULT_KINDS.index("loss"), ROTOR_FAULT_KINDS.index("stuck")
+_RAMP = ROTOR_FAULT_PROFILES.index("ramp")
+_INTERMITTENT = ROTOR_FAULT_PROFILES.index("intermittent")
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,7 @@ class FaultSpec:
     def pack(self, vehicle: VehicleParams):
         """The :data:`FAULT` vector of the kernels."""
         bias = np.asarray(self.active, dtype=np.float64) * self.bias_input(vehicle)
+        # in the order of FAULT: rho, bias, onset, n_rotor, then the rotor-fault slots
         head = np.array([*self.rho, *bias, self.onset, len(self.rotor)], dtype=np.float64)
         blocks = [_rotor_block(f) for f in self.rotor]
         blocks += [_rotor_block(RotorFault())] * (MAX_ROTOR_FAULTS - len(blocks))
@@ -142,9 +146,9 @@ def rotor_fault_weight(t, fp, k):
     if t < onset:
         return 0.0
     profile = fp[base + _RF.profile]
-    if profile == 1.0:                                  # ramp
+    if profile == _RAMP:
         return min(1.0, (t - onset) / fp[base + _RF.duration])
-    if profile == 2.0:                                  # intermittent
+    if profile == _INTERMITTENT:
         period = fp[base + _RF.period]
         phase = (t - onset) / period
         return 1.0 if phase - np.floor(phase) < fp[base + _RF.duty] else 0.0
@@ -161,8 +165,8 @@ def apply_rotor_faults(t, fp, T):
             continue
         i = int(fp[base + _RF.rotor]) - 1
         kind = fp[base + _RF.kind]
-        faulty = (fp[base + _RF.effectiveness] * T[i] if kind == 0.0 else
-                  fp[base + _RF.value] if kind == 1.0 else 0.0)
+        faulty = (fp[base + _RF.effectiveness] * T[i] if kind == _LOSS else
+                  fp[base + _RF.value] if kind == _STUCK else 0.0)
         T[i] = (1.0 - w) * T[i] + w * faulty
 
 

@@ -70,6 +70,7 @@ WIND = Layout(["kind", "V", "mean_0", "mean_1", "mean_2", "sigma_u", "sigma_v", 
 #: The Dryden filters' states: u, then two per v and w.
 WIND_STATE = Layout(["u", "v1", "v2", "w1", "w2"])
 _W, _Z = WIND.at, WIND_STATE.at
+_DRYDEN = WIND_KINDS.index("dryden")
 
 
 @njit(internal=True)
@@ -93,7 +94,7 @@ def wind_step(wp, z, dt, first, W):
     ``first``: start the u filter from its stationary distribution and the others at rest.
     """
     W[0], W[1], W[2] = wp[_W.mean_0], wp[_W.mean_1], wp[_W.mean_2]
-    if wp[_W.kind] != 2.0:
+    if wp[_W.kind] != _DRYDEN:
         return
     V = wp[_W.V]
     a = math.exp(-V * dt / wp[_W.L_u])

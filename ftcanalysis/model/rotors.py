@@ -19,6 +19,7 @@ __all__ = ["mixer", "mix", "unmix", "ROTOR_NAMES"]
 ROTOR_NAMES = ("T1", "T2", "T3", "T4")
 _V = Layout.of(VehicleParams).at
 _SQRT_HALF = math.sqrt(0.5)
+_X = ROTOR_LAYOUTS.index("x")
 
 
 def _lever(layout, arm):
@@ -41,7 +42,7 @@ def mixer(rotors: RotorSpec):
 @njit(internal=True)
 def _levers(veh):
     arm, layout = veh[_V.rotors_arm], veh[_V.rotors_layout]
-    if layout == 1.0:                                   # x
+    if layout == _X:
         a = arm * _SQRT_HALF
         return a, a, -a, -a, -a, a, a, -a
     return 0.0, arm, 0.0, -arm, -arm, 0.0, arm, 0.0     # plus

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 from .._config import build, check, line_safe
 from ..batch.spec import case_table, parse_key
+from ..model.state import INPUT_NAMES
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 from ..simulator import simulate
 from .constraints import Targets, conditions
@@ -36,7 +37,6 @@ DEFAULT_BUDGET = 1200
 DIVERGED = 100.0
 #: Objective of a candidate that fails a condition (plus the sum of its shortfalls).
 INFEASIBLE = 1000.0
-_INPUTS = ("u1", "u2", "u3", "u4")
 
 
 @dataclass(frozen=True)
@@ -98,12 +98,12 @@ def start_values(spec, tables):
 def _run_terms(result, i, scenario, weights):
     m = result.metrics
     status = str(result.status[i])
-    effort = sum(float(m[f"after_transient_control_effort_{u}"][i]) for u in _INPUTS)
+    effort = sum(float(m[f"after_transient_control_effort_{u}"][i]) for u in INPUT_NAMES)
     span = max(scenario.duration - scenario.steady_from, scenario.dt)
     run = {"scenario": scenario.name, "status": status, "t_end": float(result.t_end[i]),
            "rmse_3d_after_transient": float(m["after_transient_rmse_3d"][i]),
            "effort": effort / span,
-           "chattering": sum(float(m[f"after_transient_chattering_{u}"][i]) for u in _INPUTS)}
+           "chattering": sum(float(m[f"after_transient_chattering_{u}"][i]) for u in INPUT_NAMES)}
     if status == "ok" and all(math.isfinite(run[k]) for k in ("rmse_3d_after_transient",
                                                                "effort", "chattering")):
         run["objective"] = (run["rmse_3d_after_transient"] + weights.effort * run["effort"]
