@@ -73,31 +73,48 @@ def test_sigint_during_report_leaves_the_previous_page(tmp_path):
     args = ["report", "--scenario", "paper-fault", "--set", "duration=4.0", "--out", str(out)]
     assert subprocess.run(_cli(*args), cwd=ROOT, capture_output=True).returncode == 0
     previous = (out / "index.html").read_bytes()
-    rng = np.random.default_rng(7)
-    for delay in rng.uniform(0.2, 4.0, 5):
+    # the events: the report's own progress lines; plotting (about a second) follows each
+    for stage in ("simulating", "symbolic conditions", "linear analysis", "plotting"):
         proc = subprocess.Popen(_cli(*args, "--set", "seed=3"), cwd=ROOT,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
+        for line in proc.stderr:
+            if stage in line:
+                break
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
-        assert proc.returncode in (0, 130), err
-        if proc.returncode == 130:
-            assert "interrupted" in err and "Traceback" not in err
-        page = (out / "index.html").read_bytes()
-        assert page == previous or page.rstrip().endswith(b"</html>")
+        assert proc.returncode == 130, (stage, err)
+        assert "interrupted" in err and "Traceback" not in err
+        assert (out / "index.html").read_bytes() == previous
         json.loads((out / "metrics.json").read_text())
-        previous = page
-        assert not list(out.glob(".tmp-*")) or proc.returncode == 130
+        assert not list(out.glob(".tmp-*"))
 
 
+#: 600 runs of 20 s (about 5 s on one core): long enough to be interrupted twice, chunk by chunk.
 SWEEP = """name = "interrupt"
 base = "paper-fault-accel"
 controllers = ["pid", "smc", "ndo-smc"]
 [set]
 duration = 20.0
 [axes]
-"faults.rho[1]" = { linspace = [0.3, 1.0, 16] }
+"faults.rho[1]" = { linspace = [0.3, 1.0, 200] }
 """
+
+
+def _wait_for_rows(path, more_than, proc):
+    """Poll the store (read-only) until it holds more than ``more_than`` runs; the run count."""
+    while True:
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        try:
+            db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=0.1)
+            try:
+                n = db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+            finally:
+                db.close()
+        except sqlite3.Error:               # not created yet, or its table not yet
+            n = 0
+        if n > more_than:
+            return n
+        time.sleep(0.02)
 
 
 def _table(path):
@@ -117,18 +134,20 @@ def test_sigint_during_sweep_then_resume(tmp_path, executor):
     ref = tmp_path / "ref"
     assert main(["sweep", str(path), "--out", str(ref), "--executor", "local"]) == 0
     out = tmp_path / "out"
-    args = ["sweep", str(path), "--out", str(out), "--executor", executor, "--chunk-size", "4"]
-    for delay in (1.0, 2.0):
-        extra = ["--resume"] if (out / "results.sqlite").exists() else []
+    args = ["sweep", str(path), "--out", str(out), "--executor", executor, "--chunk-size", "4",
+            "-q"]
+    stored = 0
+    for extra in ([], ["--resume"]):
         proc = subprocess.Popen(_cli(*args, *extra), cwd=ROOT, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
+        # the event: another chunk is in the store (so the sweep runs, and has runs left)
+        stored = _wait_for_rows(out / "results.sqlite", stored, proc)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
-        assert proc.returncode in (0, 130), err
-        assert "Traceback" not in err
-        if (out / "results.sqlite").exists():
-            _table(out / "results.sqlite")         # sound at every interruption
+        assert proc.returncode == 130, err
+        assert "Traceback" not in err and "interrupted" in err
+        stored = len(_table(out / "results.sqlite"))         # sound at every interruption
+        assert stored < 600
     done = subprocess.run(_cli(*args, "--resume"), cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert _table(out / "results.sqlite") == _table(ref / "results.sqlite")
@@ -260,7 +279,7 @@ def test_formula_cells_are_neutralised_in_results_csv(tmp_path, capsys):
 
 # --- second pass (issue 15): inputs that are not files, stores, schedulers, extremes -------
 
-SWEEP = ('name = "h"\nbase = "paper-fault-accel"\ncontrollers = ["pid"]\n[set]\n'
+SMALL_SWEEP = ('name = "h"\nbase = "paper-fault-accel"\ncontrollers = ["pid"]\n[set]\n'
          'duration = 1.0\n[axes]\n"faults.rho[1]" = [0.5, 1.0]\n')
 
 
@@ -305,7 +324,7 @@ def test_devices_and_fifos_are_not_read(tmp_path, capsys):
 
 def test_random_bytes_as_the_store_with_resume(tmp_path, capsys):
     sweep = tmp_path / "h.toml"
-    sweep.write_text(SWEEP)
+    sweep.write_text(SMALL_SWEEP)
     out = tmp_path / "out"
     out.mkdir()
     (out / ".ftcanalysis.json").write_text("{}")      # a folder the toolkit wrote
@@ -320,7 +339,7 @@ def test_a_second_sweep_on_a_store_in_use_gets_a_lock_message(tmp_path, capsys):
     from ftcanalysis.batch.store import store_lock
 
     sweep = tmp_path / "h.toml"
-    sweep.write_text(SWEEP)
+    sweep.write_text(SMALL_SWEEP)
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
     capsys.readouterr()
@@ -339,7 +358,7 @@ def test_a_second_sweep_on_a_store_in_use_gets_a_lock_message(tmp_path, capsys):
 
 def test_resume_refuses_a_store_of_another_version(tmp_path, capsys):
     sweep = tmp_path / "h.toml"
-    sweep.write_text(SWEEP)
+    sweep.write_text(SMALL_SWEEP)
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--executor", "local", "-q"]) == 0
     db = sqlite3.connect(out / "results.sqlite")
@@ -391,7 +410,7 @@ def test_bad_dask_schedulers_end_in_one_line_and_leave_nothing(tmp_path, capsys)
     import threading
 
     sweep = tmp_path / "h.toml"
-    sweep.write_text(SWEEP)
+    sweep.write_text(SMALL_SWEEP)
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(1)
@@ -523,7 +542,7 @@ def test_report_keeps_files_it_did_not_write(tmp_path, capsys):
 def test_a_store_symlink_is_replaced_not_followed(tmp_path, capsys):
     """A dangling results.sqlite link would have put the store at its target."""
     sweep = tmp_path / "h.toml"
-    sweep.write_text(SWEEP)
+    sweep.write_text(SMALL_SWEEP)
     out = tmp_path / "out"
     out.mkdir()
     (out / ".ftcanalysis.json").write_text("{}")
