@@ -35,7 +35,8 @@ _TRACE = (
     (r"(?P<c>roll|pitch|yaw)_cmd", "rad", "rad", "attitude command (filtered)"),
     (r"D_(?P<c>\w+)", "m/s²", "rad/s²", "lumped disturbance (what the nominal model leaves out)"),
     (r"Dhat_(?P<c>\w+)", "m/s²", "rad/s²", "the observer's estimate of D"),
-    (r"d_ext_(?P<c>\w+)", "m/s²", "rad/s²", "external disturbance injected"),
+    (r"d_ext_(?P<c>\w+)", "m/s²", "rad/s²", "external disturbance injected (with wind, x, y and "
+                                             "z include its drag acceleration K W / m)"),
     (r"s_(?P<c>\w+)", "m/s", "rad/s", "sliding variable"),
     (r"bU_(?P<c>\w+)", "m/s²", "rad/s²", "virtual control (acceleration) of the channel"),
 )

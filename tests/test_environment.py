@@ -54,6 +54,9 @@ def test_a_constant_wind_pushes_through_the_drag():
     r = simulate(s, "pid", traces=True)
     tr = r.trace(0)
     assert np.all(tr["wind_x"] == 3.0) and np.all(tr["wind_y"] == 0.0)
+    v = s.vehicle                           # the drag acceleration, traced with d_ext
+    assert np.allclose(tr["d_ext_x"], v.K1 * 3.0 / v.mass, rtol=1e-15, atol=0)
+    assert np.all(tr["d_ext_y"] == 0.0)
     still = simulate(load_scenario("gusty-hover", ['wind.kind="none"', "duration=10"]), "pid")
     assert r.metrics["rmse_x"][0] > still.metrics["rmse_x"][0]
 
