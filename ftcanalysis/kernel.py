@@ -50,7 +50,7 @@ from .trajectory import N_REF, REFERENCE
 
 __all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "rk4", "STATUS",
            "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT",
-           "MEASURED_TRACE", "ENVIRONMENTS"]
+           "MEASURED_TRACE", "ENVIRONMENTS", "STAGE_COLUMNS", "stage_columns"]
 
 #: Run status by code; anything but "ok" is a divergence reason.
 STATUS = ("ok", "non-finite", "tilt-limit", "position-error")
@@ -123,6 +123,23 @@ MEASURED_TRACE = tuple(f"{n}_meas" for states in MEASURED.values() for n in stat
 ROTOR_TRACE = tuple(f"T{i}" for i in range(1, 5)) + tuple(f"T{i}_cmd" for i in range(1, 5))
 #: Environment stages: name -> what the vehicle flies in besides the disturbances.
 ENVIRONMENTS = {"still": "still air", "wind": "mean wind and Dryden turbulence (wind)"}
+#: Every trace column a stage can add, in the order a kernel writes them after the controller's
+#: outputs, with the kernel variable it comes from.
+_STAGE_VALUES = {
+    **{f"T{i + 1}": f"Tr[{i}]" for i in range(4)},
+    **{f"T{i + 1}_cmd": f"Tc[{i}]" for i in range(4)},
+    **{f"{n}_meas": f"y[{STATE[n]}]" for states in MEASURED.values() for n in states},
+    **{name: f"W[{j}]" for j, name in enumerate(WIND_TRACE)},
+}
+STAGE_COLUMNS = tuple(_STAGE_VALUES)
+
+
+def stage_columns(comp):
+    """The trace columns ``comp``'s stages add (a subsequence of :data:`STAGE_COLUMNS`)."""
+    on = ((ROTOR_TRACE if comp.actuator == "rotors" else ())
+          + (MEASURED_TRACE if comp.measurement == "sensors" else ())
+          + (WIND_TRACE if comp.environment == "wind" else ()))
+    return tuple(c for c in STAGE_COLUMNS if c in on)
 
 
 @dataclass(frozen=True)
@@ -230,7 +247,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                     row[out_cols[j]] = out[j]
 {lumped}                for i in range(6):
                     row[{c_dext} + i] = d[i]
-{rotor_trace}{measure_trace}{wind_trace}                rows += 1
+{stage_trace}                rows += 1
             if not last:
                 rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw)
         status[r], t_end[r], rows_written[r] = code, t_stop, rows
@@ -270,11 +287,6 @@ _WIND_PRE = '''            wind_step(wp, wz, dt, k == 0, W)
                 dw[i] = veh[{v_k1} + i] / veh[{v_m}] * W[i]
                 d[i] += dw[i]
 '''
-_ROTOR_TRACE = '''                for i in range(4):
-                    row[out_cols[N_OUT + i]] = Tr[i]
-                    row[out_cols[N_OUT + 4 + i]] = Tc[i]
-'''
-
 _LUMPED_VIRTUAL = '''                drift(x, veh, f)
                 for i in range(6):
                     # true lumped disturbance q'' - f - b U against the law's virtual control
@@ -301,28 +313,22 @@ def _source(comp):
                      for j, a in enumerate(("roll", "pitch", "yaw")))
     rotors = comp.actuator == "rotors"
     sensors = comp.measurement == "sensors"
-    offset = len(ROTOR_TRACE) if rotors else 0
-    measure_trace = "".join(
-        f"                row[out_cols[N_OUT + {offset + j}]] = y[{STATE[n[:-5]]}]\n"
-        for j, n in enumerate(MEASURED_TRACE)) if sensors else ""
     wind = comp.environment == "wind"
-    offset += len(MEASURED_TRACE) if sensors else 0
-    wind_trace = "".join(f"                row[out_cols[N_OUT + {offset + j}]] = W[{j}]\n"
-                         for j in range(len(WIND_TRACE))) if wind else ""
+    # the stages' columns follow the controller's outputs in out_cols (see the simulator)
+    stage_trace = "".join(f"                row[out_cols[N_OUT + {j}]] = {_STAGE_VALUES[c]}\n"
+                          for j, c in enumerate(stage_columns(comp)))
     return _SOURCE.format(
+        stage_trace=stage_trace,
         wind_init=_WIND_INIT if wind else "",
         wind_pre=(_WIND_PRE.format(v_k1=VEHICLE["K1"], v_m=VEHICLE["mass"]) if wind else ""),
-        wind_trace=wind_trace,
         measure=_MEASURE[comp.measurement],
         measure_init=_MEASURE_INIT if sensors else "",
-        measure_trace=measure_trace,
         label=(f"controller {comp.controller!r}, measurement {comp.measurement!r}, actuator "
                f"{comp.actuator!r}"),
         actuate=_ACTUATE[comp.actuator].format(r_steps=ROTOR_OUT["steps"],
                                                r_sat=ROTOR_OUT["saturated_1"],
                                                r_peak=ROTOR_OUT["peak_1"]),
         rotor_init=_ROTOR_INIT.format(v_tau=VEHICLE["rotors_time_constant"]) if rotors else "",
-        rotor_trace=_ROTOR_TRACE if rotors else "",
         controller=comp.controller,
         n_states=N_STATES, n_cstate=cls.state.size, n_out=o.size, n_ref=N_REF,
         generic_alloc=("    f = np.empty(6)\n" if virtual

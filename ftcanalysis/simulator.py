@@ -22,14 +22,13 @@ from ._output import write_atomic
 from .controllers import get_controller
 from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
 from .faults import apply_fault
-from .kernel import (LIMITS, MEASURED_TRACE, ROTOR_OUT, ROTOR_TRACE, STATUS, TRACE_BASE,
-                     Composition, build_kernel)
+from .kernel import (LIMITS, ROTOR_OUT, STAGE_COLUMNS, STATUS, TRACE_BASE, Composition,
+                     build_kernel, stage_columns)
 from .metrics import N_ACC, finalize, nested
 from .model.dynamics import plant_rhs
 from .model.state import N_STATES
 from .scenarios import Scenario
 from .trajectory import N_REF, reference
-from .wind import WIND_TRACE
 
 __all__ = ["simulate", "compare", "SimResult", "STATUS", "TRACE_NAMES", "closed_loop_step",
            "trace_names"]
@@ -42,12 +41,11 @@ TRACE_NAMES = TRACE_BASE
 AUTO_TRACE_RUNS = 16
 
 
-def trace_names(controllers, rotors=False, sensors=False, wind=False):
+def trace_names(controllers, compositions=()):
     """Trace columns of a batch of the named controllers: :data:`TRACE_NAMES`, then every
-    other output of the controllers, in order of first appearance, then with ``rotors`` (a run
-    of the batch has ``vehicle.rotors``) the rotor thrusts :data:`ROTOR_TRACE`, then with
-    ``sensors`` (a run has sensors) what the controllers read, :data:`MEASURED_TRACE`, then
-    with ``wind`` the wind velocity :data:`~ftcanalysis.wind.WIND_TRACE`."""
+    other output of the controllers, in order of first appearance, then the columns the
+    ``compositions``' stages add (rotor thrusts, what the controllers read, the wind), in the
+    order of :data:`~ftcanalysis.kernel.STAGE_COLUMNS`."""
     names = list(TRACE_NAMES)
     seen = set(names)
     for c in dict.fromkeys(controllers):
@@ -55,23 +53,17 @@ def trace_names(controllers, rotors=False, sensors=False, wind=False):
             if n not in seen:
                 seen.add(n)
                 names.append(n)
-    return (tuple(names) + (ROTOR_TRACE if rotors else ()) + (MEASURED_TRACE if sensors else ())
-            + (WIND_TRACE if wind else ()))
+    added = {c for comp in compositions for c in stage_columns(comp)}
+    return tuple(names) + tuple(c for c in STAGE_COLUMNS if c in added)
 
 
-def environment_of(scenario):
-    """The environment stage of a scenario's runs (:data:`ftcanalysis.kernel.ENVIRONMENTS`)."""
-    return "wind" if scenario.wind.on else "still"
-
-
-def measurement_of(scenario):
-    """The measurement stage of a scenario's runs (:data:`ftcanalysis.kernel.MEASUREMENTS`)."""
-    return "sensors" if scenario.sensors.on else "ideal"
-
-
-def actuator_of(scenario):
-    """The actuator stage of a scenario's runs (:data:`ftcanalysis.kernel.ACTUATORS`)."""
-    return "virtual" if scenario.vehicle.rotors.layout == "none" else "rotors"
+def composition_of(scenario, controller):
+    """The :class:`~ftcanalysis.kernel.Composition` of ``scenario`` flown by ``controller``."""
+    return Composition(controller,
+                       measurement="sensors" if scenario.sensors.on else "ideal",
+                       actuator="virtual" if scenario.vehicle.rotors.layout == "none"
+                       else "rotors",
+                       environment="wind" if scenario.wind.on else "still")
 
 
 @dataclass
@@ -355,11 +347,8 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     trace_every = int(trace_every)
     if traces is None:
         traces = n <= AUTO_TRACE_RUNS
-    actuators = [actuator_of(s) for s in scenarios]
-    measurements = [measurement_of(s) for s in scenarios]
-    environments = [environment_of(s) for s in scenarios]
-    names = trace_names(controllers, rotors="rotors" in actuators,
-                        sensors="sensors" in measurements, wind="wind" in environments)
+    compositions = [composition_of(s, c) for s, c in zip(scenarios, controllers)]
+    names = trace_names(controllers, set(compositions))
     column = {c: j for j, c in enumerate(names)}
     n_steps = np.array([s.n_steps for s in scenarios], dtype=np.int64)
     n_rows = int(n_steps.max()) // trace_every + 1 if traces and n else 0
@@ -376,21 +365,15 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     rows = np.zeros(n, dtype=np.int64)
     rot = np.full((n, ROTOR_OUT.size), np.nan)
     groups = {}
-    for i, (c, m, a, e) in enumerate(zip(controllers, measurements, actuators, environments)):
-        groups.setdefault(Composition(c, measurement=m, actuator=a, environment=e),
-                          []).append(i)
+    for i, comp in enumerate(compositions):
+        groups.setdefault(comp, []).append(i)
     calls = []
     for comp, idx in groups.items():
         cls = get_controller(comp.controller)
         p = _pack([scenarios[i] for i in idx], cls)
         m = len(idx)
-        out_cols = np.array([column[o] for o in cls.outputs]
-                            + ([column[o] for o in ROTOR_TRACE]
-                               if comp.actuator == "rotors" else [])
-                            + ([column[o] for o in MEASURED_TRACE]
-                               if comp.measurement == "sensors" else [])
-                            + ([column[o] for o in WIND_TRACE]
-                               if comp.environment == "wind" else []), dtype=np.int64)
+        out_cols = np.array([column[o] for o in (*cls.outputs, *stage_columns(comp))],
+                            dtype=np.int64)
         outputs = [np.zeros((m, N_ACC)), np.full((m, n_rows, len(names)), np.nan),
                    np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m, dtype=np.int64),
                    np.full((m, ROTOR_OUT.size), np.nan)]
