@@ -76,7 +76,7 @@ def terms(disturbances, seed=0):
     return np.array(rows, dtype=np.float64).reshape(-1, N_TERM_FIELDS)
 
 
-@njit
+@njit(inline="always")
 def evaluate(t, table, d):
     """Disturbance accelerations ``d`` (shape (6,)) at time ``t`` (s) from a term table."""
     for i in range(6):

@@ -127,7 +127,7 @@ class FaultSpec:
         return np.concatenate([head, *blocks])
 
 
-@njit
+@njit(inline="always")
 def apply_fault(t, U, fp, u):
     """Applied inputs ``u`` (shape (4,)) from commanded ``U`` at time ``t`` (s)."""
     if t >= fp[_ONSET]:

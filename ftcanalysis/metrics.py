@@ -89,7 +89,7 @@ METRIC_NAMES = tuple(_window_names("") + [f"overshoot_{c}" for c in _POS]
                      + _window_names(AFTER)) + ROTOR_METRICS
 
 
-@njit(internal=True)
+@njit(inline="always")
 def accumulate(acc, t, dt, err, U, U_prev, steady, first):
     """Add one sample to a run's accumulators.
 

@@ -50,7 +50,7 @@ class TrajectorySpec:
         return np.array([values[n] for n in TRAJECTORY], dtype=np.float64)
 
 
-@njit
+@njit(inline="always")
 def reference(t, tp, out):
     """Reference at time ``t`` (s) into ``out`` (:data:`REFERENCE`); ``tp`` from ``pack()``."""
     for i in range(N_REF):

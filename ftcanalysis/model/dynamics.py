@@ -56,7 +56,7 @@ def drift(x, veh, f):
     f[0], f[1], f[2], f[3], f[4], f[5] = drift_terms(x, veh)   # constant indices: no tuple loop
 
 
-@njit
+@njit(inline="always")
 def plant_rhs(x, u, d, veh, out):
     """Time derivative of the plant state.
 
