@@ -173,7 +173,7 @@ from ftcanalysis.faults import apply_fault, rotor_chain
 from ftcanalysis.kernel import diverged, rk4
 from ftcanalysis.wind import start_wind, wind_step
 from ftcanalysis.metrics import accumulate
-from ftcanalysis.sensors import history_rows, measure, start_sensors
+from ftcanalysis.sensors import history, measure, start_sensors
 from ftcanalysis.model.dynamics import drift, plant_rhs
 from ftcanalysis.trajectory import reference
 
@@ -187,29 +187,21 @@ N_OUT = {n_out}
 def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
               n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, every, out_cols,
               acc_runs, trace_runs, status, t_end, rows_written, rotor_runs):
-    rows = 1
-{hist_rows}    _runs(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
-          n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, every, out_cols,
-          acc_runs, trace_runs, status, t_end, rows_written, rotor_runs,
-          np.empty(N_STATES), np.empty(N_CSTATE), np.empty(N_OUT), np.empty({n_ref}),
-          np.empty(4), np.empty(4), np.empty(4), np.empty(6), np.empty(6),
-          np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES),
-          np.empty(N_STATES), np.zeros(4), np.zeros(4), np.zeros(4), np.empty(N_STATES),
-          np.zeros(3), np.zeros(3), np.zeros(5), np.empty(6), np.empty(N_STATES), np.zeros(6),
-          np.zeros((rows, N_STATES)))
-
-
-# The scratch arrays are allocated above and passed in: an array allocated in the function that
-# holds the time loop has its reference count changed (atomically) around every call it is
-# passed to, which cost about half of each step.
-@njit(internal=True)
-def _runs(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
-          n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, every, out_cols,
-          acc_runs, trace_runs, status, t_end, rows_written, rotor_runs,
-          x, cs, out, ref, U, u, u_prev, d, err, k1, k2, k3, k4, xt, Tc, Tr, Ud, y, W, dw, wz,
-          f, kc, zero6, hist_all):
-    for r in range(x0.shape[0]):
-        x[:] = x0[r]
+    cs = np.empty(N_CSTATE)
+    out = np.empty(N_OUT)
+    ref = np.empty({n_ref})
+    U = np.empty(4)
+    u = np.empty(4)
+    u_prev = np.empty(4)
+    d = np.empty(6)
+    err = np.empty(6)
+    k1, k2, k3, k4, xt = (np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES),
+                          np.empty(N_STATES), np.empty(N_STATES))
+    Tc, Tr, Ud = np.zeros(4), np.zeros(4), np.zeros(4)
+    y = np.empty(N_STATES)
+    W, dw, wz = np.zeros(3), np.zeros(3), np.zeros(5)
+{generic_alloc}    for r in range(x0.shape[0]):
+        x = x0[r].copy()
         veh, fp, tp, p = veh_runs[r], fp_runs[r], tp_runs[r], p_runs[r]
         table, lim, acc, trace = table_runs[r], lim_runs[r], acc_runs[r], trace_runs[r]
         dt, n_steps, control_every = dt_runs[r], n_steps_runs[r], control_every_runs[r]
@@ -283,13 +275,9 @@ _MEASURE = {
     "ideal": "                y = x             # measurement stage: the true state\n",
     "sensors": "                measure(x, sp, hist, k // control_every, y)\n",
 }
-_HIST_ROWS = '''    for r in range(sp_runs.shape[0]):
-        rows = max(rows, history_rows(sp_runs[r]))
-'''
 _MEASURE_INIT = '''        sp = sp_runs[r]
         start_sensors(sp)
-        hist = hist_all[:history_rows(sp)]
-        hist[:] = 0.0
+        hist = history(sp, N_STATES)
 '''
 _WIND_INIT = '''        wp = wp_runs[r]
         start_wind(wp, wz)
@@ -343,7 +331,8 @@ def _source(comp):
         rotor_init=_ROTOR_INIT.format(v_tau=VEHICLE["rotors_time_constant"]) if rotors else "",
         controller=comp.controller,
         n_states=N_STATES, n_cstate=cls.state.size, n_out=o.size, n_ref=N_REF,
-        hist_rows=(_HIST_ROWS if sensors else ""),
+        generic_alloc=("    f = np.empty(6)\n" if virtual
+                       else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,
         c_t=col["t"], c_state=col[STATE_NAMES[0]], c_ref=col["x_ref"], c_u=col["u1"],
         c_dext=col["d_ext_x"], r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],

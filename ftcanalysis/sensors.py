@@ -19,7 +19,7 @@ from .layout import Layout
 from .model.state import STATE
 from .params import param
 
-__all__ = ["SensorAxes", "SensorSpec", "SENSORS", "SLOT", "MEASURED", "measure", "history_rows",
+__all__ = ["SensorAxes", "SensorSpec", "SENSORS", "SLOT", "MEASURED", "measure", "history",
            "start_sensors", "sensor_seed", "MAX_DELAY_STEPS"]
 
 #: The states each sensor table measures (in the order of its per-axis values).
@@ -120,6 +120,6 @@ def measure(x, sp, hist, n, y):
 
 
 @njit(internal=True)
-def history_rows(sp):
-    """Rows of a run's delay ring (``rows`` of :data:`SENSORS`: past control instants)."""
-    return int(sp[_ROWS])
+def history(sp, n_states):
+    """The delay ring of a run (``rows`` of :data:`SENSORS` past control instants)."""
+    return np.zeros((int(sp[_ROWS]), n_states))
