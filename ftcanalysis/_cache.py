@@ -11,7 +11,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["source_hash", "cache_dir", "load_json", "store_json"]
+__all__ = ["source_hash", "cache_dir", "load_json", "store_json", "trim"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -70,14 +70,37 @@ def _entry(kind, key):
     return os.path.join(folder, name + ".json")
 
 
-def load_json(kind, key):
-    """The cached document for ``key`` (any JSON-able value), or None."""
+def load_json(kind, key, touch=False):
+    """The cached document for ``key`` (any JSON-able value), or None. ``touch``: mark the
+    entry used now (for :func:`trim`)."""
     path = _entry(kind, key)
     try:
         with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+            doc = json.load(fh)
+        if touch:
+            os.utime(path)
+        return doc
     except (TypeError, OSError, ValueError):
         return None
+
+
+def trim(folder, max_bytes):
+    """Delete the least recently used files of ``folder`` until it holds at most ``max_bytes``
+    (errors are ignored: the cache is an optimisation)."""
+    try:
+        entries = [e for e in os.scandir(folder) if e.is_file()]
+        stats = [(e.stat().st_mtime, e.stat().st_size, e.path) for e in entries]
+    except OSError:
+        return
+    total = sum(size for _, size, _ in stats)
+    for _, size, path in sorted(stats):
+        if total <= max_bytes:
+            break
+        try:
+            os.unlink(path)
+            total -= size
+        except OSError:
+            pass
 
 
 def store_json(kind, key, doc):

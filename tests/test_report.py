@@ -349,3 +349,50 @@ def test_bode_responses_come_from_the_cache_once_computed(tmp_path, monkeypatch)
             for a, b in zip(response, second.bode["loops"][ch][name]):
                 assert np.array_equal(a, b)
     assert second.linear == first.linear
+
+
+def test_reused_figures_and_trace_files_are_the_ones_drawn(tmp_path, monkeypatch):
+    """A second report of the same study reads its figures and trace CSVs from the cache
+    (nothing is drawn), and they equal, byte for byte, those of a report drawn without it; a
+    changed scenario redraws its own figures only."""
+    import ftcanalysis.report.render as render
+    from ftcanalysis.report import run_study
+    from ftcanalysis.scenarios import load_scenario
+
+    monkeypatch.setenv("FTC_CACHE_DIR", str(tmp_path / "cache"))
+    scenarios = [load_scenario(n, ["duration=1.0"]) for n in ("paper-fault", "step-nominal")]
+    study = run_study(scenarios)
+    fresh, first, second = tmp_path / "fresh", tmp_path / "first", tmp_path / "second"
+    render.render_report(study, fresh, use_cache=False)
+    render.render_report(study, first)
+    drawn = []
+    real = render.draw_all
+
+    def counting(jobs, workers=None):
+        drawn.extend(args[0].name if hasattr(args[0], "name") else "bode" for _, args in jobs)
+        return real(jobs, workers)
+
+    monkeypatch.setattr(render, "draw_all", counting)
+    render.render_report(study, second)
+    assert drawn == []
+    for out in (first, second):
+        assert _svgs((out / "index.html").read_text()) == _svgs((fresh / "index.html").read_text())
+        csvs = sorted(p.relative_to(out) for p in out.rglob("*.csv"))
+        assert len(csvs) == 6
+        assert all((out / c).read_bytes() == (fresh / c).read_bytes() for c in csvs)
+    changed = [scenarios[0], load_scenario("step-nominal", ["duration=1.5"])]
+    render.render_report(run_study(changed), tmp_path / "changed")
+    assert drawn == ["step-nominal"]
+
+
+def test_the_reuse_caches_keep_the_most_recently_used_files(tmp_path):
+    """``trim`` deletes the least recently used entries first, down to the size allowed."""
+    from ftcanalysis._cache import trim
+
+    for i in range(5):
+        path = tmp_path / f"entry{i}"
+        path.write_text("x" * 100)
+        os.utime(path, (1000 + i, 1000 + i))
+    os.utime(tmp_path / "entry0", (2000, 2000))          # used last
+    trim(tmp_path, 300)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["entry0", "entry3", "entry4"]

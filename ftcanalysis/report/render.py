@@ -4,6 +4,8 @@ The page is self-contained (inline CSS and SVG, MathML equations, no script, not
 autoescaped with ``StrictUndefined``, and written atomically next to ``metrics.json``.
 """
 
+import contextlib
+import gc
 import os
 import platform
 import time
@@ -15,7 +17,7 @@ import numpy as np
 from .. import __version__
 from .._config import to_toml
 from .._output import dumps, plain, write_atomic, write_marker, write_together
-from . import findings, paper
+from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .plots import bode_figures, scenario_figures
 
@@ -321,22 +323,47 @@ def _call(job):
     return func(*args)
 
 
+@contextlib.contextmanager
+def _no_cycle_collection():
+    """The cyclic garbage collector off: matplotlib makes many short-lived reference cycles,
+    and each collection walks every object of the process (the analyses' and the compiler's
+    too), which cost a third of the drawing time."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _draw(jobs):
+    with _no_cycle_collection():
+        return [_call(job) for job in jobs]
+
+
 def draw_all(jobs, workers=None):
     """``[func(*args) for func, args in jobs]``, drawn in up to ``workers`` forked processes
     (default: the usable cores; matplotlib is CPU-bound and holds the GIL). Falls back to this
     process where ``fork`` is not available. The results do not depend on the split (the SVGs
-    are deterministic)."""
+    are deterministic). The jobs are dealt out round-robin in ``workers`` shares, one task
+    each, drawn without the cyclic garbage collector (a worker ends after its share)."""
     import multiprocessing as mp
 
     if workers is None:
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
     workers = min(workers, len(jobs))
     if workers < 2 or "fork" not in mp.get_all_start_methods():
-        return [_call(job) for job in jobs]
+        return _draw(jobs)
     from concurrent.futures import ProcessPoolExecutor
 
+    shares = [jobs[w::workers] for w in range(workers)]
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-        return list(pool.map(_call, jobs))
+        drawn = list(pool.map(_draw, shares))
+    out = [None] * len(jobs)
+    for w, share in enumerate(drawn):
+        out[w::workers] = share
+    return out
 
 
 def _period(study, i):
@@ -355,9 +382,10 @@ def _step_rows(study):
     return out
 
 
-def render_report(study, out_dir, progress=None):
+def render_report(study, out_dir, progress=None, use_cache=True):
     """Render the study into ``out_dir``: ``index.html``, ``metrics.json`` and ``data/`` (each
-    scenario as TOML, each run's traces as CSV).
+    scenario as TOML, each run's traces as CSV). With ``use_cache`` the figures and trace files
+    of an earlier report with the same inputs are reused (:mod:`ftcanalysis.report.reuse`).
 
     Returns
     -------
@@ -373,9 +401,9 @@ def render_report(study, out_dir, progress=None):
     files = data_files(study)
     claims = findings.claims(study)
     margins = study.linear[0]["loops"] if study.linear else {}
-    drawn = draw_all([(scenario_figures, (s, study.results[i]))
-                      for i, s in enumerate(study.scenarios)]
-                     + [(bode_figures, (study.bode, margins))])
+    drawn = reuse.figures([(scenario_figures, (s, study.results[i]))
+                           for i, s in enumerate(study.scenarios)]
+                          + [(bode_figures, (study.bode, margins))], draw_all, use_cache)
     sections = []
     for i, s in enumerate(study.scenarios):
         figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]
@@ -423,7 +451,7 @@ def render_report(study, out_dir, progress=None):
     for i, s in enumerate(study.scenarios):
         write_atomic(os.path.join(out_dir, files["scenarios"][i]), to_toml(s.to_dict()))
         for k, path in enumerate(files["traces"][i]):
-            study.results[i].to_csv(os.path.join(out_dir, path), k)
+            reuse.write_traces(study.results[i], k, os.path.join(out_dir, path), use_cache)
     timings = {**timings, "rendering": t2 - t1, "writing data": time.perf_counter() - t2}
     write_marker(out_dir, "ftc report")
     metrics_path = os.path.join(out_dir, "metrics.json")

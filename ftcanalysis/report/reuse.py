@@ -1,0 +1,134 @@
+"""Figures and trace files of earlier reports, reused when everything they are made of is the
+same (layer L7).
+
+A report's figures are a function of the runs' traces, the scenario, the registered controllers
+(their colours) and the plotting code; its trace CSVs of the traces alone. Each is cached under
+a SHA-256 digest of exactly those inputs (every array byte, every value of the scenario) in a
+cache folder keyed by the package's source hash and matplotlib's version, so a changed input,
+plotting function or library draws anew and an unchanged one is read back as it was written (the
+SVGs are deterministic, so a reused figure is the one that would be drawn). A report that
+changes one scenario redraws that scenario's figures only.
+"""
+
+import contextlib
+import dataclasses
+import hashlib
+import os
+import shutil
+import tempfile
+
+import numpy as np
+
+from .._cache import cache_dir, load_json, store_json, trim
+
+__all__ = ["digest", "figures", "write_traces", "MAX_BYTES"]
+
+#: Largest size of each of the two caches (figures, trace files); the least recently used
+#: entries go first.
+MAX_BYTES = 512 * 2**20
+
+
+def _feed(h, obj):
+    """Add ``obj`` to the hash ``h`` unambiguously (type tags, lengths, sorted keys)."""
+    if isinstance(obj, np.ndarray):
+        a = np.ascontiguousarray(obj)
+        h.update(f"a{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes() if a.dtype != object else repr(a.tolist()).encode())
+    elif dataclasses.is_dataclass(obj) and hasattr(obj, "to_dict"):
+        h.update(b"S")
+        _feed(h, obj.to_dict())
+    elif isinstance(obj, dict):
+        h.update(f"d{len(obj)}".encode())
+        for k in sorted(obj, key=repr):
+            _feed(h, k)
+            _feed(h, obj[k])
+    elif isinstance(obj, (list, tuple)):
+        h.update(f"l{len(obj)}".encode())
+        for v in obj:
+            _feed(h, v)
+    elif obj is None or isinstance(obj, (bool, int, float, str, np.generic)):
+        text = repr(obj.item() if isinstance(obj, np.generic) else obj)
+        h.update(f"{type(obj).__name__}{len(text)}:{text}".encode())
+    else:
+        raise TypeError(f"cannot digest a {type(obj).__name__}")
+
+
+def digest(*parts):
+    """SHA-256 (hex) of ``parts``: arrays, scenarios, dicts, lists and plain values."""
+    h = hashlib.sha256()
+    _feed(h, parts)
+    return h.hexdigest()
+
+
+def _result_parts(result):
+    """What a figure of a :class:`~ftcanalysis.simulator.SimResult` can show."""
+    traces = [result.traces[i, :result.trace_rows[i]] for i in range(len(result))]
+    return (result.scenarios, result.controllers, [str(s) for s in result.status],
+            np.asarray(result.t_end), result.trace_names, traces)
+
+
+def _job_key(func, args):
+    import matplotlib
+
+    from ..controllers import controller_names
+
+    parts = [_result_parts(a) if hasattr(a, "trace_rows") else a for a in args]
+    return {"function": f"{func.__module__}.{func.__qualname__}",
+            "matplotlib": matplotlib.__version__, "controllers": controller_names(),
+            "inputs": digest(*parts)}
+
+
+def figures(jobs, draw, use_cache=True):
+    """``[func(*args) for func, args in jobs]`` (each a list of ``(caption, svg)``), reading
+    the figures of earlier reports where their inputs are the same and drawing the others with
+    ``draw(jobs)``."""
+    keys = [_job_key(func, args) for func, args in jobs] if use_cache else [None] * len(jobs)
+    out = [load_json("figures", k, touch=True) if use_cache else None for k in keys]
+    missing = [i for i, v in enumerate(out) if v is None]
+    for i, figs in zip(missing, draw([jobs[i] for i in missing]) if missing else []):
+        out[i] = figs
+        if use_cache:
+            store_json("figures", keys[i], [list(f) for f in figs])
+    if missing and use_cache and cache_dir("figures") is not None:
+        trim(cache_dir("figures"), MAX_BYTES)
+    return [[tuple(f) for f in figs] for figs in out]
+
+
+def write_traces(result, i, path, use_cache=True):
+    """Write run ``i``'s trace CSV to ``path`` (atomically), copying the file of an earlier
+    report with the same traces and columns when the cache holds one."""
+    folder = cache_dir("traces") if use_cache else None
+    if folder is None:
+        result.to_csv(path, i)
+        return
+    name = digest(result.trace_names, result.traces[i, :result.trace_rows[i]])[:40] + ".csv"
+    cached = os.path.join(folder, name)
+    if not os.path.exists(cached):
+        result.to_csv(path, i)
+        with contextlib.suppress(OSError):        # the cache is an optimisation
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+            os.close(fd)
+            try:
+                shutil.copyfile(path, tmp)
+                os.replace(tmp, cached)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+            trim(folder, MAX_BYTES)
+        return
+    with contextlib.suppress(OSError):
+        os.utime(cached)
+    out = os.path.dirname(os.path.abspath(path))
+    os.makedirs(out, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out, prefix=".tmp-", suffix=os.path.basename(path))
+    os.close(fd)
+    try:
+        shutil.copyfile(cached, tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
