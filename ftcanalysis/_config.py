@@ -215,10 +215,9 @@ def _bound_problems(meta, v):
 
 def build(cls, data):
     """Instance of ``cls`` from a table that :func:`check` accepted (missing keys: defaults)."""
-    hints = typing.get_type_hints(cls)
+    hints, fields = _fields(cls)
     kwargs = {}
-    for f in dataclasses.fields(cls):
-        key = _key(f)
+    for key, f in fields.items():
         if key not in data:
             continue
         kwargs[f.name] = _build_value(hints[f.name], data[key])

@@ -13,6 +13,7 @@ passes the tilt limit, or its position is farther from the reference than the bo
 grow with duration); traces are recorded only when asked for.
 """
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -250,6 +251,53 @@ def _pack(scenarios, cls):
     )
 
 
+def _needs_compiling(kernel):
+    """Whether ``kernel`` is compiled neither in this process nor in numba's disk cache (for
+    the current source). False when that cannot be told, or when there is no disk cache."""
+    if kernel.signatures:
+        return False
+    try:
+        index = kernel._cache._cache_file   # numba's cache has no public query for this
+        return not os.path.exists(index._index_path) or not index._load_index()
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _compile_kernel(job):
+    comp, args = job
+    build_kernel(comp)(*args)
+
+
+def _precompile(jobs):
+    """Compile the kernels of a batch that are not compiled yet at the same time, each in a
+    forked process that fills numba's disk cache (a kernel compiles on one core for seconds,
+    holding the GIL); the calls that follow load them from the cache. Only from a main process
+    whose main thread is its only thread (a fork copies no other thread, and a lock another
+    thread held would stay held) and with ``fork``; anything that goes wrong leaves the
+    compiling to the calls.
+
+    ``jobs``: ``(composition, (kernel, m, per_run, shared, outputs))`` of :func:`simulate`.
+    """
+    import multiprocessing as mp
+    import threading
+
+    todo = [(comp, (*(v[:0] for v in per_run), *shared, *(v[:0] for v in outputs)))
+            for comp, (kernel, _, per_run, shared, outputs) in jobs if _needs_compiling(kernel)]
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    if (len(todo) < 2 or cores < 2 or "fork" not in mp.get_all_start_methods()
+            or mp.parent_process() is not None
+            or threading.current_thread() is not threading.main_thread()
+            or threading.active_count() > 1):
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        with ProcessPoolExecutor(min(cores, len(todo)), mp_context=mp.get_context("fork")) as pool:
+            list(pool.map(_compile_kernel, todo))
+    except Exception:          # noqa: BLE001 - the calls compile what the workers did not
+        pass
+
+
 def _run_calls(calls):
     """Run kernel calls ``(kernel, m, per_run, shared, outputs)`` over the numba threads.
 
@@ -380,6 +428,7 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
                    p["n_steps"], p["control_every"], p["transient"], p["sp"], p["wp"]]
         calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols), outputs))
+    _precompile([(comp, call) for comp, call in zip(groups, calls)])
     _run_calls(calls)
     for idx, call in zip(groups.values(), calls):
         g_acc, g_trace, g_status, g_t_end, g_rows, g_rot = call[4]
