@@ -9,7 +9,12 @@ the wall time of one 40 s flight with the compiled simulator, with
 in this run. The references integrate the closed loop in continuous time: the controller's
 forward-Euler state update divided by ``dt`` is its state derivative.
 
-Usage: ``python bench/simulate.py [--sizes 1,100,1000,10000] [--batch-duration 4]``
+With ``--compositions``, the throughput of every composition of the stages (measurement ideal /
+sensors, actuator virtual / rotors, environment still / wind) at n = 1,000, side by side with the
+default composition in the same run.
+
+Usage: ``python bench/simulate.py [--sizes 1,100,1000,10000] [--batch-duration 4]
+[--compositions]``
 """
 
 import argparse
@@ -31,6 +36,36 @@ def _steps(result):
 #: The rotor chain of the side-by-side column: x rotors far from their limits, 20 ms lag.
 ROTORS = ['vehicle.rotors.layout="x"', "vehicle.rotors.thrust_max=1000",
           "vehicle.rotors.time_constant=0.02"]
+
+
+#: Overrides that switch each stage on (the built-in noisy-helix sensors, gusty-hover's wind).
+STAGES = {
+    "sensors": ["sensors.position.noise=[0.01, 0.01, 0.01]",
+                "sensors.attitude.noise=[0.0087, 0.0087, 0.0087]",
+                "sensors.rates.noise=[0.0175, 0.0175, 0.0175]"],
+    "rotors": ROTORS,
+    "wind": ['wind.kind="dryden"', "wind.mean=[3.0, 0.0, 0.0]", "wind.sigma=[1.5, 1.5, 0.75]",
+             "wind.length=[200.0, 200.0, 50.0]", "wind.airspeed=5.0"],
+}
+
+
+def composition_rates(n, duration, repeats=2):
+    """``(stages on, rate, rate / default rate)`` of every composition of :data:`STAGES`."""
+    import itertools
+
+    combos = [c for k in range(len(STAGES) + 1) for c in itertools.combinations(STAGES, k)]
+    for combo in combos:      # compile (or load) every kernel first
+        simulate(load_scenario(SCENARIO, ["duration=0.1", *_overrides(combo)]), CONTROLLER)
+    best = {}
+    for _ in range(repeats):   # alternate, best of each
+        for combo in combos:
+            rate, _ = batch_rate(n, duration, 1, _overrides(combo))
+            best[combo] = max(best.get(combo, 0.0), rate)
+    return [(combo, best[combo], best[combo] / best[()]) for combo in combos]
+
+
+def _overrides(combo):
+    return [o for stage in combo for o in STAGES[stage]]
 
 
 def batch_rate(n, duration, repeats, overrides=()):
@@ -85,6 +120,8 @@ def main():
                     help="flight duration (s) for n >= 1000 (throughput does not depend on it)")
     ap.add_argument("--reference-duration", type=float, default=40.0)
     ap.add_argument("--skip-references", action="store_true")
+    ap.add_argument("--compositions", action="store_true",
+                    help="also every composition of the stages at n = 1,000")
     args = ap.parse_args()
     simulate(load_scenario(SCENARIO, ["duration=0.1"]), CONTROLLER)   # compile / load cache
 
@@ -101,6 +138,12 @@ def main():
         with_rotors, _ = batch_rate(n, duration, repeats, ROTORS)
         print(f"{n:>7}  {duration:>11g}  {wall:>8.3f}  {rate:>16,.0f}  {with_rotors:>16,.0f}  "
               f"{with_rotors / rate:>6.3f}")
+    if args.compositions:
+        print(f"\nevery composition, n = 1,000, {args.batch_duration:g} s flights, best of 2 "
+              "alternating rounds")
+        print(f"{'stages on':<24} {'scenario-steps/s':>16}  {'/ default':>9}")
+        for combo, rate, ratio in composition_rates(1000, args.batch_duration):
+            print(f"{' + '.join(combo) or 'none (default)':<24} {rate:>16,.0f}  {ratio:>9.3f}")
     if args.skip_references:
         return
     d = args.reference_duration

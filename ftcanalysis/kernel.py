@@ -64,7 +64,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "7"
+_TEMPLATE_VERSION = "8"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R = STATE.at, REFERENCE.at
@@ -200,6 +200,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
     Tc, Tr, Ud = np.zeros(4), np.zeros(4), np.zeros(4)
     y = np.empty(N_STATES)
     W, dw, wz = np.zeros(3), np.zeros(3), np.zeros(5)
+    sensor_noise, gusts = np.zeros(1, np.uint64), np.zeros(1, np.uint64)   # generators
 {generic_alloc}    for r in range(x0.shape[0]):
         x = x0[r].copy()
         veh, fp, tp, p = veh_runs[r], fp_runs[r], tp_runs[r], p_runs[r]
@@ -273,16 +274,16 @@ _ROTOR_INIT = '''        tau = veh[{v_tau}]
 '''
 _MEASURE = {
     "ideal": "                y = x             # measurement stage: the true state\n",
-    "sensors": "                measure(x, sp, hist, k // control_every, y)\n",
+    "sensors": "                measure(x, sp, hist, k // control_every, y, sensor_noise)\n",
 }
 _MEASURE_INIT = '''        sp = sp_runs[r]
-        start_sensors(sp)
+        start_sensors(sp, sensor_noise)
         hist = history(sp, N_STATES)
 '''
 _WIND_INIT = '''        wp = wp_runs[r]
-        start_wind(wp, wz)
+        start_wind(wp, wz, gusts)
 '''
-_WIND_PRE = '''            wind_step(wp, wz, dt, k == 0, W)
+_WIND_PRE = '''            wind_step(wp, wz, dt, k == 0, W, gusts)
             for i in range(3):
                 dw[i] = veh[{v_k1} + i] / veh[{v_m}] * W[i]
                 d[i] += dw[i]

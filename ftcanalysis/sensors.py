@@ -4,8 +4,9 @@
 ``[sensors.position]``, ``[sensors.attitude]`` and ``[sensors.rates]`` each give, per axis, a
 Gaussian noise standard deviation and a bias, and one delay (a whole number of control
 periods). At every control instant the controller reads ``y = x(t - delay) + bias + noise``
-for those states (velocities stay true); the noise is drawn from numba's generator seeded per
-run from the scenario's seed, so that a run gives the same numbers whatever the batch. Without
+for those states (velocities stay true); the noise is drawn from the run's own sensor generator
+(:mod:`ftcanalysis.noise`), seeded from the scenario's seed, so that a run gives the same
+numbers whatever the batch. Without
 any sensor table the measurement stage is ``ideal`` (``y = x``).
 """
 
@@ -17,6 +18,7 @@ import numpy as np
 from ._jit import njit
 from .layout import Layout
 from .model.state import STATE
+from .noise import STREAMS, normal, seed_generator
 from .params import param
 
 __all__ = ["SensorAxes", "SensorSpec", "SENSORS", "SLOT", "MEASURED", "measure", "history",
@@ -83,23 +85,25 @@ SENSORS = Layout([f"s{k}_{f}" for k in range(_N_MEASURED) for f in SLOT]
                  + ["rows", "seed"])
 _SL, _SLOT = SLOT.at, SLOT.size
 _SEED, _ROWS = SENSORS["seed"], SENSORS["rows"]
+_STREAM = STREAMS["sensors"]
 
 
 @functools.lru_cache(maxsize=4096)
 def sensor_seed(seed):
-    """A 31-bit seed of numba's generator from a scenario seed (exact in a float64)."""
+    """A 31-bit seed of the stage generators from a scenario seed (exact in a float64)."""
     return int(np.random.SeedSequence([int(seed), 0x5E4]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
 @njit(internal=True)
-def start_sensors(sp):
-    """Seed numba's generator for a run (thread-local: runs do not share draws)."""
-    np.random.seed(int(sp[_SEED]))
+def start_sensors(sp, g):
+    """Start the run's sensor-noise generator ``g`` (:mod:`ftcanalysis.noise`) from its seed."""
+    seed_generator(g, int(sp[_SEED]), _STREAM)
 
 
 @njit(internal=True)
-def measure(x, sp, hist, n, y):
-    """``y``: what the controller reads at control instant ``n`` (0, 1, ...).
+def measure(x, sp, hist, n, y, g):
+    """``y``: what the controller reads at control instant ``n`` (0, 1, ...); ``g``: the run's
+    noise generator.
 
     ``hist`` (rows: past control instants, a ring of ``len(hist)`` rows) keeps the true states
     for the delays; states without a sensor are read as they are.
@@ -113,10 +117,11 @@ def measure(x, sp, hist, n, y):
         base = k * _SLOT
         i = int(sp[base + _SL.state])
         delay = int(sp[base + _SL.delay])
-        past = n - delay if n >= delay else 0
-        y[i] = hist[past % rows, i] + sp[base + _SL.bias]
+        # the row of control instant max(n - delay, 0); delay < rows (no division per state)
+        past = 0 if n < delay else row - delay + (rows if row < delay else 0)
+        y[i] = hist[past, i] + sp[base + _SL.bias]
         if sp[base + _SL.noise] > 0.0:
-            y[i] += sp[base + _SL.noise] * np.random.standard_normal()
+            y[i] += sp[base + _SL.noise] * normal(g)
 
 
 @njit(internal=True)

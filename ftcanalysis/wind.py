@@ -12,9 +12,10 @@ turbulence of the MIL-F-8785C / MIL-HDBK-1797 Dryden forms for the frozen-turbul
 
 The u filter advances by its exact discrete step (an Ornstein-Uhlenbeck process of variance
 ``sigma_u^2``); the second-order v and w filters by a forward-Euler step of ``dt`` (their time
-constants ``L / V`` are seconds against a millisecond step). The white noise comes from numba's
-generator seeded per run from the scenario's seed. The gust velocity ``W`` acts through the
-linear drag on the air-relative velocity: an acceleration ``K_i W_i / m`` on x, y and z.
+constants ``L / V`` are seconds against a millisecond step). The white noise comes from the
+run's own turbulence generator (:mod:`ftcanalysis.noise`), seeded from the scenario's seed.
+The gust velocity ``W`` acts through the linear drag on the air-relative velocity: an
+acceleration ``K_i W_i / m`` on x, y and z.
 """
 
 import math
@@ -24,6 +25,7 @@ import numpy as np
 
 from ._jit import njit
 from .layout import Layout
+from .noise import STREAMS, normal, seed_generator
 from .params import param
 from .sensors import sensor_seed
 
@@ -70,6 +72,7 @@ WIND = Layout(["kind", "V", "mean_0", "mean_1", "mean_2", "sigma_u", "sigma_v", 
 #: The Dryden filters' states: u, then two per v and w.
 WIND_STATE = Layout(["u", "v1", "v2", "w1", "w2"])
 _W, _Z = WIND.at, WIND_STATE.at
+_STREAM = STREAMS["wind"]
 _DRYDEN = WIND_KINDS.index("dryden")
 
 
@@ -88,8 +91,9 @@ def _second_order(z1, z2, sigma, L, V, dt, white):
 
 
 @njit(internal=True)
-def wind_step(wp, z, dt, first, W):
-    """Advance the turbulence by ``dt`` (s) and write the wind velocity ``W`` (m/s, 3).
+def wind_step(wp, z, dt, first, W, g):
+    """Advance the turbulence by ``dt`` (s) and write the wind velocity ``W`` (m/s, 3); ``g``:
+    the run's turbulence generator (:mod:`ftcanalysis.noise`).
 
     ``first``: start the u filter from its stationary distribution and the others at rest.
     """
@@ -99,14 +103,14 @@ def wind_step(wp, z, dt, first, W):
     V = wp[_W.V]
     a = math.exp(-V * dt / wp[_W.L_u])
     if first:
-        z[_Z.u] = wp[_W.sigma_u] * np.random.standard_normal()
+        z[_Z.u] = wp[_W.sigma_u] * normal(g)
     else:
         z[_Z.u] = (a * z[_Z.u]
-                   + wp[_W.sigma_u] * math.sqrt(1.0 - a * a) * np.random.standard_normal())
+                   + wp[_W.sigma_u] * math.sqrt(1.0 - a * a) * normal(g))
     z[_Z.v1], z[_Z.v2], gv = _second_order(z[_Z.v1], z[_Z.v2], wp[_W.sigma_v], wp[_W.L_v], V,
-                                           dt, np.random.standard_normal())
+                                           dt, normal(g))
     z[_Z.w1], z[_Z.w2], gw = _second_order(z[_Z.w1], z[_Z.w2], wp[_W.sigma_w], wp[_W.L_w], V,
-                                           dt, np.random.standard_normal())
+                                           dt, normal(g))
     W[0] += z[_Z.u]
     W[1] += gv
     W[2] += gw
@@ -122,7 +126,7 @@ def dryden_psd(axis, omega, sigma, L, V):
 
 
 @njit(internal=True)
-def start_wind(wp, z):
-    """Seed numba's generator for a run and put the filters at rest."""
-    np.random.seed(int(wp[_W.seed]))
+def start_wind(wp, z, g):
+    """Start the run's turbulence generator ``g`` from its seed and put the filters at rest."""
+    seed_generator(g, int(wp[_W.seed]), _STREAM)
     z[:] = 0.0
