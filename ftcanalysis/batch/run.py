@@ -114,6 +114,23 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
     return rows
 
 
+def _load_kernels(spec, items, plugins):
+    """Compile (or load) the kernels of a chunk's compositions in this process before the
+    workers start, so that they load them from the disk cache instead of each compiling them
+    (seconds per kernel and worker on a cold cache); several missing kernels compile at the
+    same time (:func:`~ftcanalysis.simulator.simulate`). A flight of ten steps of each
+    controller on the chunk's first case: milliseconds once the kernels are cached."""
+    import dataclasses
+
+    from ..controllers import load_plugins
+
+    load_plugins(plugins)
+    case, seed, _, values = items[0]
+    scenario = build(Scenario, case_table(spec.base, spec.axis_keys, values, seed))
+    short = dataclasses.replace(scenario, duration=10 * scenario.dt)
+    simulate([short] * len(spec.controllers), list(spec.controllers), traces=False)
+
+
 def _chunks(spec, todo, size):
     items = [(c, s, ctrl, spec.cases[c]) for c, s, ctrl in todo]
     return [items[i:i + size] for i in range(0, len(items), size)]
@@ -477,6 +494,8 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
             if executor == "local":
                 _run_local(spec, chunks, write, bar, plugins)
             elif executor == "process":
+                if chunks:
+                    _load_kernels(spec, chunks[0], plugins)
                 _run_process(spec, chunks, write, bar, workers, plugins)
             else:
                 _run_dask(spec, chunks, write, bar, workers, scheduler, plugins)
