@@ -1,6 +1,7 @@
 """Wall time of the default report, by stage (symbolic, linear, simulation, plotting, rendering).
 
-The analyses run without the on-disk cache (their full cost); the compiled simulator is loaded
+The analyses run without the on-disk cache and every figure and trace file is drawn and
+written (their full cost: no reuse of an earlier report's); the compiled simulator is loaded
 (and compiled if needed) before the clock starts.
 
 Usage: ``python bench/report.py [--out DIR]``
@@ -25,10 +26,11 @@ def main():
     t0 = time.perf_counter()
     study = run_study(scenarios, use_cache=False)
     out = args.out or tempfile.mkdtemp(prefix="ftc-report-bench-")
-    written = render_report(study, out)
+    written = render_report(study, out, use_cache=False)
     total = time.perf_counter() - t0
     t = written["timings"]
-    print(f"default report ({len(scenarios)} scenarios x 3 controllers), caches off")
+    print(f"default report ({len(scenarios)} scenarios x 3 controllers), caches off, "
+          "nothing reused")
     print(f"{'stage':<12} {'wall[s]':>8}  {'share':>6}")
     for stage in ("symbolic", "linear", "simulation", "plotting", "rendering", "writing data"):
         print(f"{stage:<12} {t[stage]:>8.2f}  {t[stage] / total:>6.1%}")
