@@ -6,7 +6,7 @@ generators", OOPSLA 2014): a 64-bit counter advanced by the golden-ratio increme
 its output. The normals come from the ziggurat method in Doornik's form (J. A. Doornik, "An
 Improved Ziggurat Method to Generate Normal Random Samples", 2005; 128 blocks, the tail by
 Marsaglia's method): one 64-bit draw gives the uniform (its high 53 bits) and the block (its low
-7 bits), and about 99 % of the normals need nothing more. About 5 ns a normal, against about
+7 bits), and about 99 % of the normals need nothing more. About 4 ns a normal, against about
 37 ns for numba's ``np.random.standard_normal`` (Mersenne Twister and the polar method), whose
 state is moreover shared by everything that runs in the thread.
 
