@@ -14,12 +14,11 @@ import contextlib
 import dataclasses
 import hashlib
 import os
-import shutil
-import tempfile
 
 import numpy as np
 
 from .._cache import cache_dir, load_json, store_json, trim
+from .._output import write_atomic
 
 __all__ = ["digest", "figures", "write_traces", "MAX_BYTES"]
 
@@ -106,29 +105,16 @@ def write_traces(result, i, path, use_cache=True):
     if not os.path.exists(cached):
         result.to_csv(path, i)
         with contextlib.suppress(OSError):        # the cache is an optimisation
-            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-            os.close(fd)
-            try:
-                shutil.copyfile(path, tmp)
-                os.replace(tmp, cached)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+            write_atomic(cached, _blocks(path))
             trim(folder, MAX_BYTES)
         return
     with contextlib.suppress(OSError):
         os.utime(cached)
-    out = os.path.dirname(os.path.abspath(path))
-    os.makedirs(out, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=".tmp-", suffix=os.path.basename(path))
-    os.close(fd)
-    try:
-        shutil.copyfile(cached, tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, _blocks(cached))
+
+
+def _blocks(path, size=2**20):
+    """The text of ``path`` in blocks of ``size`` characters."""
+    with open(path, encoding="utf-8", newline="") as fh:
+        while block := fh.read(size):
+            yield block
