@@ -251,6 +251,11 @@ def _pack(scenarios, cls):
     )
 
 
+def usable_cores():
+    """The cores this process may run on (1 where the platform cannot tell)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+
+
 def _needs_compiling(kernel):
     """Whether ``kernel`` is compiled neither in this process nor in numba's disk cache (for
     the current source). False when that cannot be told, or when there is no disk cache."""
@@ -283,7 +288,7 @@ def _precompile(jobs):
 
     todo = [(comp, (*(v[:0] for v in per_run), *shared, *(v[:0] for v in outputs)))
             for comp, (kernel, _, per_run, shared, outputs) in jobs if _needs_compiling(kernel)]
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    cores = usable_cores()
     if (len(todo) < 2 or cores < 2 or "fork" not in mp.get_all_start_methods()
             or mp.parent_process() is not None
             or threading.current_thread() is not threading.main_thread()

@@ -19,6 +19,7 @@ from .._config import to_toml
 from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
+from ..simulator import usable_cores
 from .plots import bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
@@ -351,7 +352,7 @@ def draw_all(jobs, workers=None):
     import multiprocessing as mp
 
     if workers is None:
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        workers = usable_cores()
     workers = min(workers, len(jobs))
     if workers < 2 or "fork" not in mp.get_all_start_methods():
         return _draw(jobs)
