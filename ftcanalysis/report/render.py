@@ -4,7 +4,6 @@ The page is self-contained (inline CSS and SVG, MathML equations, no script, not
 autoescaped with ``StrictUndefined``, and written atomically next to ``metrics.json``.
 """
 
-import contextlib
 import gc
 import os
 import platform
@@ -324,23 +323,17 @@ def _call(job):
     return func(*args)
 
 
-@contextlib.contextmanager
-def _no_cycle_collection():
-    """The cyclic garbage collector off: matplotlib makes many short-lived reference cycles,
-    and each collection walks every object of the process (the analyses' and the compiler's
-    too), which cost a third of the drawing time."""
+def _draw(jobs):
+    """The jobs drawn with the cyclic garbage collector off: matplotlib makes many short-lived
+    reference cycles, and each collection walks every object of the process (the analyses'
+    and the compiler's too), which cost a third of the drawing time."""
     enabled = gc.isenabled()
     gc.disable()
     try:
-        yield
+        return [_call(job) for job in jobs]
     finally:
         if enabled:
             gc.enable()
-
-
-def _draw(jobs):
-    with _no_cycle_collection():
-        return [_call(job) for job in jobs]
 
 
 def draw_all(jobs, workers=None):
