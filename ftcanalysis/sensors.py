@@ -117,9 +117,8 @@ def measure(x, sp, hist, n, y, g):
         base = k * _SLOT
         i = int(sp[base + _SL.state])
         delay = int(sp[base + _SL.delay])
-        # the row of control instant max(n - delay, 0); delay < rows (no division per state)
-        past = 0 if n < delay else row - delay + (rows if row < delay else 0)
-        y[i] = hist[past, i] + sp[base + _SL.bias]
+        past = n - delay if n >= delay else 0
+        y[i] = hist[past % rows, i] + sp[base + _SL.bias]
         if sp[base + _SL.noise] > 0.0:
             y[i] += sp[base + _SL.noise] * normal(g)
 
