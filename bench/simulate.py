@@ -18,11 +18,12 @@ Usage: ``python bench/simulate.py [--sizes 1,100,1000,10000] [--batch-duration 4
 """
 
 import argparse
+import json
 import time
 
 import numpy as np
 
-from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.scenarios import BUILTINS, load_scenario
 from ftcanalysis.simulator import closed_loop_step, simulate
 
 SCENARIO = "paper-fault-accel"
@@ -38,15 +39,21 @@ ROTORS = ['vehicle.rotors.layout="x"', "vehicle.rotors.thrust_max=1000",
           "vehicle.rotors.time_constant=0.02"]
 
 
-#: Overrides that switch each stage on (the built-in noisy-helix sensors, gusty-hover's wind).
-STAGES = {
-    "sensors": ["sensors.position.noise=[0.01, 0.01, 0.01]",
-                "sensors.attitude.noise=[0.0087, 0.0087, 0.0087]",
-                "sensors.rates.noise=[0.0175, 0.0175, 0.0175]"],
-    "rotors": ROTORS,
-    "wind": ['wind.kind="dryden"', "wind.mean=[3.0, 0.0, 0.0]", "wind.sigma=[1.5, 1.5, 0.75]",
-             "wind.length=[200.0, 200.0, 50.0]", "wind.airspeed=5.0"],
-}
+def _set(prefix, table):
+    """``--set`` overrides (``key=TOML value``) of a nested table."""
+    out = []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out += _set(f"{prefix}{key}.", value)
+        else:
+            out.append(f"{prefix}{key}={json.dumps(value)}")
+    return out
+
+
+#: Overrides that switch each stage on: the built-in noisy-helix's sensors, gusty-hover's wind,
+#: and the rotor chain above.
+STAGES = {"sensors": _set("sensors.", BUILTINS["noisy-helix"][1]["sensors"]), "rotors": ROTORS,
+          "wind": _set("wind.", BUILTINS["gusty-hover"][1]["wind"])}
 
 
 def composition_rates(n, duration, repeats=2):
