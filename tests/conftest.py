@@ -16,6 +16,16 @@ def position_rmse(result, i=0):
     return float(np.sqrt(sum(result.metrics[f"rmse_{c}"][i] ** 2 for c in "xyz")))
 
 
+def one_error_line(capsys, args):
+    """Run ``ftc args`` in this process; it must exit 2 with one line on stderr, returned."""
+    from ftcanalysis.cli import main
+
+    code = main(args)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    return err[0]
+
+
 @pytest.fixture
 def isolated_registry():
     """Controllers and plugins registered by a test are forgotten after it."""

@@ -4,7 +4,7 @@ import numba
 import numpy as np
 import pytest
 
-from ftcanalysis.cli import main
+from conftest import one_error_line
 from ftcanalysis.noise import STREAMS, normal, seed_generator
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import simulate
@@ -115,10 +115,9 @@ def test_runs_with_and_without_sensors_share_a_batch():
     ("wind.length=[0, 1, 1]", "wind.length[0]: must be > 0"),
 ])
 def test_bad_sensor_and_wind_values_exit_2_naming_the_key(override, message, capsys):
-    assert main(["simulate", "--scenario", "paper-nominal", "--controller", "pid", "--set",
-                 override]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0], err
+    line = one_error_line(capsys, ["simulate", "--scenario", "paper-nominal", "--controller",
+                                   "pid", "--set", override])
+    assert message in line, line
 
 
 @numba.njit

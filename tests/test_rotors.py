@@ -5,6 +5,7 @@ import math
 import numba
 import numpy as np
 import pytest
+from conftest import one_error_line
 
 from ftcanalysis.analysis.rotors import hover_trim
 from ftcanalysis.cli import main
@@ -146,10 +147,9 @@ def test_rotor_out_cannot_hold_yaw(capsys):
     ('vehicle.rotors.layout="h"', "vehicle.rotors.layout: must be one of none, x, plus"),
 ])
 def test_bad_rotor_values_exit_2_naming_the_key(override, message, capsys):
-    assert main(["simulate", "--scenario", "rotor-loss", "--controller", "pid", "--set",
-                 override]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0], err
+    line = one_error_line(capsys, ["simulate", "--scenario", "rotor-loss", "--controller", "pid",
+                                   "--set", override])
+    assert message in line, line
 
 
 def test_rotor_faults_need_rotors(capsys):
