@@ -14,6 +14,7 @@ import warnings
 import numba
 from numba.core import config
 
+from . import _bundle
 from ._cache import cache_dir
 
 __all__ = ["njit", "cached_njit", "CacheWarning"]
@@ -54,11 +55,13 @@ def _numba_cache_dir():
 
 
 def cached_njit(**options):
-    """Decorator for a kernel called from Python: compiled once, cached on disk."""
+    """Decorator for a kernel called from Python: compiled once, cached on disk (or loaded from
+    the compiled files the package ships, :mod:`ftcanalysis._bundle`)."""
 
     def decorate(func):
         with _numba_cache_dir():
             dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy", **options)(func)
+        _bundle.install(dispatcher)
         _tolerate_cache_write_errors(dispatcher)
         return dispatcher
 

@@ -11,6 +11,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -267,21 +268,31 @@ def test_killed_report_leaves_the_previous_page_or_a_complete_one(tmp_path):
         previous = page
 
 
-def test_wheel_ships_the_templates_and_reports_from_any_folder(tmp_path):
-    dist = tmp_path / "dist"
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    """The package's wheel, built as ``pip install .`` builds it, and installed into a folder:
+    ``(wheel file, folder)``."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    dist = tmp / "dist"
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                         "-w", str(dist), str(ROOT)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-2000:]
     wheel = next(dist.glob("*.whl"))
+    target = tmp / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--target",
+                    str(target), str(wheel)], check=True, capture_output=True)
+    return wheel, target
+
+
+@pytest.mark.slow
+def test_wheel_ships_the_templates_and_reports_from_any_folder(wheel, tmp_path):
+    wheel, target = wheel
     names = zipfile.ZipFile(wheel).namelist()
     assert "ftcanalysis/templates/report.html.j2" in names
     assert "ftcanalysis/sweeps/roll-effectiveness.toml" in names
-    target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--target",
-                    str(target), str(wheel)], check=True, capture_output=True)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    env = {**os.environ, "PYTHONPATH": str(target)}
+    env = {**os.environ, "PYTHONPATH": str(target), "FTC_CACHE_DIR": str(tmp_path / "cache")}
     code = ("import sys, ftcanalysis; from ftcanalysis.cli import main; "
             "assert ftcanalysis.__file__.startswith(sys.argv[1]), ftcanalysis.__file__; "
             "sys.exit(main(['report', '--scenario', 'paper-nominal', '--set', 'duration=1.0']))")
@@ -309,6 +320,52 @@ def test_wheel_ships_the_templates_and_reports_from_any_folder(tmp_path):
     summary = json.loads((first / "reports" / "sweeps" / "roll-effectiveness" / "summary.json")
                          .read_text())
     assert summary["runs"] == 60 and summary["units"]["controllers"]["rmse_mean"] == "m"
+
+
+_SHIPPED_RUN = """
+import json, sys
+import ftcanalysis
+from ftcanalysis import kernel
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulator import compare
+assert ftcanalysis.__file__.startswith(sys.argv[1]), ftcanalysis.__file__
+r = compare(load_scenario("paper-fault-accel"), ["pid", "smc", "ndo-smc"])
+print(json.dumps({"hits": [sum(k.stats.cache_hits.values()) for k in kernel._KERNELS.values()],
+                  "misses": [sum(k.stats.cache_misses.values()) for k in kernel._KERNELS.values()],
+                  "metrics": {k: v.tolist() for k, v in r.metrics.items()}}))
+"""
+
+
+@pytest.mark.slow
+def test_the_wheel_ships_the_built_in_kernels_compiled(wheel, tmp_path):
+    """The wheel carries numba's cache files of every built-in scenario's kernel under every
+    built-in controller; a fresh cache folder then loads them (numba's cache hits, no misses)
+    and gives the numbers a kernel compiled here gives, to the bit."""
+    from ftcanalysis.controllers import controller_names
+    from ftcanalysis.scenarios import builtin_names, load_scenario
+    from ftcanalysis.simulator import compare, composition_of
+
+    wheel, target = wheel
+    names = set(zipfile.ZipFile(wheel).namelist())
+    manifest = json.loads(zipfile.ZipFile(wheel).read("ftcanalysis/compiled/manifest.json"))
+    keys = {composition_of(load_scenario(n), c).key() for n in builtin_names()
+            for c in controller_names()}
+    shipped = {base.split(".")[0][len("kernel_"):] for base in manifest["files"]
+               if base.startswith("kernel_")}
+    assert shipped == keys
+    for files in manifest["files"].values():
+        assert {f"ftcanalysis/compiled/{f}" for f in files} <= names
+    env = {**os.environ, "PYTHONPATH": str(target), "FTC_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    p = subprocess.run([sys.executable, "-c", _SHIPPED_RUN, str(target)], cwd=tmp_path,
+                       env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = json.loads(p.stdout)
+    assert doc["hits"] == [1, 1, 1] and doc["misses"] == [0, 0, 0]
+    here = compare(load_scenario("paper-fault-accel"), ["pid", "smc", "ndo-smc"]).metrics
+    assert set(doc["metrics"]) == set(here)
+    for k, v in here.items():
+        assert np.array_equal(np.array(doc["metrics"][k], dtype=float), v, equal_nan=True), k
 
 
 def test_sweep_page_at_400_px(tmp_path):

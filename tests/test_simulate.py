@@ -225,3 +225,60 @@ def test_kernels_missing_from_the_cache_compile_in_forked_processes(tmp_path):
     warm = simulate([load_scenario("paper-fault-accel", ["duration=0.2"])] * 3,
                     ["pid", "smc", "ndo-smc"], traces=False)
     assert doc["rmse"] == [float(v) for v in warm.metrics["rmse_3d"]]
+
+
+_TINY = '''
+from ftcanalysis._jit import cached_njit
+
+
+@cached_njit()
+def twice(x):
+    return 2.0 * x
+'''
+
+
+def test_shipped_cache_files_are_copied_only_when_they_were_compiled_here(tmp_path, monkeypatch):
+    """:func:`ftcanalysis._bundle.install` puts a shipped file set into an empty numba cache
+    (the call then loads it: one cache hit, no miss) and ignores one whose manifest names
+    another source hash or numba version, or a function it does not list."""
+    import importlib.util
+    import json
+
+    from ftcanalysis import _bundle
+
+    (tmp_path / "tiny.py").write_text(_TINY)
+
+    def load(cache, name):
+        monkeypatch.setenv("FTC_CACHE_DIR", str(cache))
+        monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+        spec = importlib.util.spec_from_file_location(name, tmp_path / "tiny.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module.twice
+
+    first = load(tmp_path / "first", "tiny_first")
+    assert first(2.0) == 4.0 and sum(first.stats.cache_misses.values()) == 1
+    folder, base = _bundle._cache_files(first)
+    shipped = tmp_path / "shipped"
+    doc = _bundle.write(shipped, [first])
+    assert doc["files"] == {base: [f"{base}.1.nbc", f"{base}.nbi"]}
+
+    def ships_to(cache, key=None, name="tiny"):
+        if key is not None:
+            (shipped / "manifest.json").write_text(json.dumps({**doc, "key": key}))
+            _bundle._load_manifest.cache_clear()
+        f = load(cache, name)
+        return _bundle.install(f, shipped), f
+
+    other = {**doc["key"], "source": "0" * 16}
+    assert ships_to(tmp_path / "a", other, "tiny_a")[0] is False
+    assert ships_to(tmp_path / "b", {**doc["key"], "numba": "0.1"}, "tiny_b")[0] is False
+    assert not any((tmp_path / "a").rglob("*.nbi")) and not any((tmp_path / "b").rglob("*.nbi"))
+    copied, f = ships_to(tmp_path / "c", doc["key"], "tiny_c")
+    assert copied is True and f(3.0) == 6.0
+    assert (sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values())) == (1, 0)
+    assert ships_to(tmp_path / "c", None, "tiny_d")[0] is False      # already there
+    (shipped / "manifest.json").write_text(json.dumps({**doc, "files": {}}))
+    _bundle._load_manifest.cache_clear()
+    assert ships_to(tmp_path / "e", None, "tiny_e")[0] is False
+    _bundle._load_manifest.cache_clear()
