@@ -11,7 +11,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["source_hash", "cache_dir", "load_json", "store_json", "trim"]
+__all__ = ["source_hash", "cache_dir", "load_json", "has_json", "store_json", "trim"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -101,6 +101,12 @@ def trim(folder, max_bytes):
             total -= size
         except OSError:
             pass
+
+
+def has_json(kind, key):
+    """Whether the cache holds a document for ``key`` (without reading it)."""
+    path = _entry(kind, key)
+    return path is not None and os.path.isfile(path)
 
 
 def store_json(kind, key, doc):

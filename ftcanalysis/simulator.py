@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._config import ConfigError
+from . import _fork
 from ._output import write_atomic
 from .controllers import get_controller
 from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
@@ -251,11 +252,6 @@ def _pack(scenarios, cls):
     )
 
 
-def usable_cores():
-    """The cores this process may run on (1 where the platform cannot tell)."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
-
-
 def _needs_compiling(kernel):
     """Whether ``kernel`` is compiled neither in this process nor in numba's disk cache (for
     the current source). False when that cannot be told, or when there is no disk cache."""
@@ -268,39 +264,26 @@ def _needs_compiling(kernel):
         return False
 
 
-def _compile_kernel(job):
-    comp, args = job
-    build_kernel(comp)(*args)
+def _compile_kernels(jobs):
+    for comp, args in jobs:
+        build_kernel(comp)(*args)
 
 
 def _precompile(jobs):
-    """Compile the kernels of a batch that are not compiled yet at the same time, each in a
-    forked process that fills numba's disk cache (a kernel compiles on one core for seconds,
-    holding the GIL); the calls that follow load them from the cache. Only from a main process
-    whose main thread is its only thread (a fork copies no other thread, and a lock another
-    thread held would stay held) and with ``fork``; anything that goes wrong leaves the
-    compiling to the calls.
+    """Compile the kernels of a batch that are not compiled yet at the same time, in forked
+    processes (one per usable core, :func:`ftcanalysis._fork.can_fork`) that fill numba's disk
+    cache (a kernel compiles on one core for seconds, holding the GIL); the calls that follow
+    load them from the cache. Anything that goes wrong leaves the compiling to the calls.
 
     ``jobs``: ``(composition, (kernel, m, per_run, shared, outputs))`` of :func:`simulate`.
     """
-    import multiprocessing as mp
-    import threading
-
     todo = [(comp, (*(v[:0] for v in per_run), *shared, *(v[:0] for v in outputs)))
             for comp, (kernel, _, per_run, shared, outputs) in jobs if _needs_compiling(kernel)]
-    cores = usable_cores()
-    if (len(todo) < 2 or cores < 2 or "fork" not in mp.get_all_start_methods()
-            or mp.parent_process() is not None
-            or threading.current_thread() is not threading.main_thread()
-            or threading.active_count() > 1):
+    if len(todo) < 2 or not _fork.can_fork():
         return
-    from concurrent.futures import ProcessPoolExecutor
-
-    try:
-        with ProcessPoolExecutor(min(cores, len(todo)), mp_context=mp.get_context("fork")) as pool:
-            list(pool.map(_compile_kernel, todo))
-    except Exception:          # noqa: BLE001 - the calls compile what the workers did not
-        pass
+    workers = min(_fork.usable_cores(), len(todo))
+    # the calls compile whatever a worker did not
+    _fork.start(_compile_kernels, [todo[w::workers] for w in range(workers)])()
 
 
 def _run_calls(calls):

@@ -264,3 +264,39 @@ def test_python_control_margin_is_the_one_nearest_to_one(analysis):
                 assert gm == pytest.approx(want, rel=1e-6), (ch, name)
                 assert pm == pytest.approx(m["phase_margin_deg"], rel=1e-6), (ch, name)
                 assert L.name == f"loop_{ch}_{name.replace('-', '_')}"
+
+
+_STUDY = """
+import json, sys
+from ftcanalysis.report.study import run_study
+from ftcanalysis.scenarios import load_scenario
+said = []
+study = run_study([load_scenario(n, ["duration=0.5"]) for n in sys.argv[1:]], said.append,
+                  use_cache=False)
+bode = {"loops": {ch: {name: [a.tolist() for a in r] for name, r in by.items()}
+                  for ch, by in study.bode["loops"].items()},
+        "observer": {name: [a.tolist() for a in r] for name, r in study.bode["observer"].items()}}
+print(json.dumps({"said": said, "linear": study.linear, "bode": bode}))
+"""
+
+
+@pytest.mark.slow
+def test_a_study_computes_the_linear_documents_of_an_analysis_per_scenario():
+    """``run_study`` computes the linear analyses in a forked process, sharing the margins of
+    loops its scenarios share: its documents and Bode responses equal, to the bit, those of
+    one :func:`linear_analysis` per scenario with nothing shared, in this process."""
+    from ftcanalysis.controllers import controller_names
+    from ftcanalysis.report.study import _bode
+
+    names = ["paper-nominal", "paper-fault", "paper-fault-printed"]
+    p = subprocess.run([sys.executable, "-c", _STUDY, *names], capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = json.loads(p.stdout)
+    assert "linear analysis of 3 scenarios in a process of its own" in doc["said"]
+    controllers = controller_names()
+    alone = [la.linear_analysis(load_scenario(n, ["duration=0.5"]), controllers) for n in names]
+    for got, lin in zip(doc["linear"], alone):
+        assert json.dumps(got, sort_keys=True) == json.dumps(
+            json.loads(json.dumps(lin.numbers, default=float)), sort_keys=True)
+    assert json.dumps(doc["bode"], sort_keys=True) == json.dumps(_bode(alone[0]), sort_keys=True)

@@ -7,9 +7,9 @@ a repeated ``ftc check`` or ``ftc linear`` imports neither SymPy nor python-cont
 
 import json
 
-from .._cache import load_json, store_json
+from .._cache import has_json, load_json, store_json
 
-__all__ = ["check", "linear_numbers", "cached_document", "all_hold", "CheckDocument",
+__all__ = ["check", "linear_numbers", "cached_document", "is_cached", "all_hold", "CheckDocument",
            "LinearDocument", "linear_html"]
 
 
@@ -87,12 +87,13 @@ def check(scenario, trace=None, use_cache=True):
     return CheckDocument(cached_document("check", scenario, compute, use_cache))
 
 
-def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
+def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None, margins=None):
     """The JSON document of ``ftc linear`` (``LinearAnalysis.numbers``) for ``scenario``.
 
     ``controllers`` are registered names (default: every one). ``analysis``, a
     :class:`~ftcanalysis.analysis.linear.LinearAnalysis` of the same scenario and controllers
-    that the caller already has, is used instead of a new one when the cache has no entry.
+    that the caller already has, is used instead of a new one when the cache has no entry;
+    ``margins`` is the ``cache`` of :func:`~ftcanalysis.analysis.linear.linear_analysis`.
     """
     from ..controllers import controller_names
 
@@ -103,7 +104,7 @@ def linear_numbers(scenario, use_cache=True, analysis=None, controllers=None):
             return analysis.numbers
         from .linear import linear_analysis
 
-        return linear_analysis(scenario, controllers).numbers
+        return linear_analysis(scenario, controllers, cache=margins).numbers
 
     return LinearDocument(cached_document("linear", scenario, compute, use_cache, controllers))
 
@@ -112,15 +113,25 @@ def _plain(doc):
     return json.loads(json.dumps(doc, default=float))
 
 
+def _key(scenario, controllers):
+    from ..controllers import controller_names, source_key
+
+    names = controller_names() if controllers is None else controllers
+    return {"scenario": scenario.to_dict(),
+            "controllers": [[name, source_key(name)] for name in names]}
+
+
+def is_cached(kind, scenario, controllers=None):
+    """Whether :func:`cached_document` of ``kind`` would read ``scenario``'s document from the
+    cache (:func:`check` and :func:`linear_numbers` are kinds ``check`` and ``linear``)."""
+    return has_json(kind, _key(scenario, controllers))
+
+
 def cached_document(kind, scenario, compute, use_cache=True, controllers=None):
     """The JSON document ``compute()`` gives for ``scenario`` and ``controllers``, read from
     the on-disk cache of ``kind`` when it holds one (keyed by the whole scenario, the
     controllers' sources and the package's source hash), computed and stored otherwise."""
-    from ..controllers import controller_names, source_key
-
-    names = controller_names() if controllers is None else controllers
-    key = {"scenario": scenario.to_dict(),
-           "controllers": [[name, source_key(name)] for name in names]}
+    key = _key(scenario, controllers)
     doc = load_json(kind, key) if use_cache else None
     if doc is None:
         doc = _plain(compute())

@@ -413,7 +413,23 @@ class LinearAnalysis:
                 "<code>.observers</code>.</p>")
 
 
-def _loop_document(out, ch, name, plant, scenario, freqs, amps):
+def _content(*matrices):
+    """A dictionary key of matrices' numbers (shapes and bytes)."""
+    return tuple((np.shape(m), np.asarray(m, dtype=float).tobytes()) for m in matrices)
+
+
+def _margins(cache, L, plant=None, ctrl=None):
+    """:func:`loop_margins`, looked up in ``cache`` (a dict, or None) by the systems' numbers."""
+    if cache is None:
+        return loop_margins(L, plant, ctrl)
+    systems = (L,) if plant is None else (L, plant, ctrl)
+    key = _content(*(m for sys_ in systems for m in (sys_.A, sys_.B, sys_.C, sys_.D)))
+    if key not in cache:
+        cache[key] = loop_margins(L, plant, ctrl)
+    return dict(cache[key])
+
+
+def _loop_document(out, ch, name, plant, scenario, freqs, amps, cache=None):
     """The ``ftc linear`` entry of one loop; fills ``out``'s python-control systems."""
     K = controller(ch, name, scenario)
     if K is None:
@@ -424,11 +440,11 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps):
     cl = closed_loop(plant, K, name=f"closed_loop_{ch}_{label}")
     out.controllers[ch][name], out.loops[ch][name] = K, L
     out.closed_loops[ch][name] = cl
-    doc = {"linear_model": True, **loop_margins(L, plant, K)}
+    doc = {"linear_model": True, **_margins(cache, L, plant, K)}
     Lf = _ct().ss(L.A, L.B, rho * L.C, rho * L.D, inputs=["u"], outputs=["L"],
                   name=f"loop_{ch}_{label}_at_faults") if rho != 1.0 else L
     out.faulty_loops[ch][name] = Lf
-    faulty = loop_margins(Lf) if rho != 1.0 else doc
+    faulty = _margins(cache, Lf) if rho != 1.0 else doc
     doc["at_faults"] = {"rho": rho, **{k: faulty.get(k) for k in MARGIN_KEYS}}
     doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
     if ch in DRIVING_ANGLE:
@@ -479,7 +495,7 @@ def fault_margins(scenario, name, cache=None):
                     continue
                 rho = float(rhos[ACTUATOR[ch]])
                 key = (ch, rho, repr(scenario.vehicle), repr(scenario.command_filter),
-                       *((np.shape(m), np.asarray(m, dtype=float).tobytes()) for m in law[:4]))
+                       *_content(*law[:4]))
                 if cache is not None and key in cache:
                     out[ch] = cache[key]
                     continue
@@ -502,7 +518,7 @@ def fault_margins(scenario, name, cache=None):
     return out
 
 
-def linear_analysis(scenario, controllers=None):
+def linear_analysis(scenario, controllers=None, cache=None):
     """Linear analysis of every channel and controller of a scenario at hover.
 
     Parameters
@@ -512,6 +528,10 @@ def linear_analysis(scenario, controllers=None):
         Registered controller names (default: all). A controller without a ``linearize`` hook
         gets ``{"linear_model": False, "note": "no linear model"}`` in ``numbers`` and no
         python-control objects.
+    cache : dict, optional
+        Margins of loops already analysed, keyed by the loops' numbers: the analyses of
+        several scenarios that share loops (the paper's five share most of them) compute each
+        loop's margins once.
 
     Returns
     -------
@@ -541,7 +561,7 @@ def linear_analysis(scenario, controllers=None):
                     # entry says "not computable" when the numbers break
                     warnings.simplefilter("ignore", RuntimeWarning)
                     loops_doc[ch][name] = _loop_document(out, ch, name, plant, scenario, freqs,
-                                                         amps)
+                                                         amps, cache)
             except NUMERIC_ERRORS as exc:
                 # a valid but numerically extreme scenario (a mass of 1e-12 kg, gains of
                 # 1e308): the entry says so instead of the analysis failing

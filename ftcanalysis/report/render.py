@@ -18,7 +18,7 @@ from .._config import to_toml
 from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
-from ..simulator import usable_cores
+from .._fork import usable_cores
 from .plots import bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",

@@ -4,12 +4,14 @@
 :mod:`ftcanalysis.report.render`.
 """
 
+import functools
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..analysis.cached import cached_document, check, linear_numbers
+from .. import _fork
+from ..analysis.cached import cached_document, check, is_cached, linear_numbers
 from ..analysis.linear import linear_analysis
 from ..controllers import controller_names, get_controller
 from ..simulator import compare
@@ -90,8 +92,41 @@ def _arrays(doc):
                          for name, r in doc["observer"].items()}}
 
 
+def _linear(scenarios, controllers, use_cache, indices):
+    """``(linear, bode, seconds)`` of ``scenarios[i]`` for ``i`` in ``indices``: the
+    :func:`linear_numbers` document, the Bode responses of the first scenario (else None) and
+    the seconds they took. Loops the scenarios share are analysed once."""
+    margins = {}
+    out = []
+    for i in indices:
+        s = scenarios[i]
+        t0 = time.perf_counter()
+        first = bode = None
+        if i == 0:      # the first scenario's python-control objects also give the Bode plots
+            def responses():
+                nonlocal first
+                first = linear_analysis(s, controllers, cache=margins)
+                return _bode(first)
+
+            bode = cached_document("bode", s, responses, use_cache, controllers)
+        linear = linear_numbers(s, use_cache=use_cache, controllers=controllers, analysis=first,
+                                margins=margins)
+        out.append((linear, bode, time.perf_counter() - t0))
+    return out
+
+
+def _linear_cached(study, i, use_cache):
+    s, names = study.scenarios[i], study.controllers
+    return use_cache and is_cached("linear", s, names) and (i > 0 or is_cached("bode", s, names))
+
+
 def run_study(scenarios, progress=None, use_cache=True, controllers=None):
     """Simulate, check and linearise every scenario.
+
+    When linear analyses are not cached, they are computed in a forked process (where
+    :func:`ftcanalysis._fork.can_fork`) while this one simulates and checks; the documents do
+    not depend on where they were computed, and the ``linear`` timing is then that process's
+    seconds, beside the ``simulation`` and ``symbolic`` ones.
 
     Parameters
     ----------
@@ -113,6 +148,12 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None):
         get_controller(name)
     study = Study(scenarios=list(scenarios), controllers=controllers)
     n = len(study.scenarios)
+    linear = functools.partial(_linear, study.scenarios, controllers, use_cache)
+    pending = [i for i in range(n) if not _linear_cached(study, i, use_cache)]
+    collect = None
+    if pending and _fork.can_fork():
+        say(f"linear analysis of {len(pending)} scenarios in a process of its own")
+        collect = _fork.start(linear, [pending])
     clock = time.perf_counter
     t = {"simulation": 0.0, "symbolic": 0.0, "linear": 0.0}
     for i, s in enumerate(study.scenarios):
@@ -122,21 +163,18 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None):
         t1 = clock()
         say(f"[{i + 1}/{n}] {s.name}: symbolic conditions")
         study.checks.append(check(s, use_cache=use_cache))
-        t2 = clock()
-        say(f"[{i + 1}/{n}] {s.name}: linear analysis")
-        first = None
-        if i == 0:      # the first scenario's python-control objects also give the Bode plots
-            def responses():
-                nonlocal first
-                first = linear_analysis(s, controllers)
-                return _bode(first)
-
-            study.bode = _arrays(cached_document("bode", s, responses, use_cache, controllers))
-        study.linear.append(linear_numbers(s, use_cache=use_cache, controllers=controllers,
-                                           analysis=first))
-        t3 = clock()
         t["simulation"] += t1 - t0
-        t["symbolic"] += t2 - t1
-        t["linear"] += t3 - t2
+        t["symbolic"] += clock() - t1
+    done = dict(zip(pending, collect()[0] or ())) if collect else {}
+    rest = [i for i in range(n) if i not in done]
+    if rest:
+        say(f"linear analysis of {len(rest)} scenarios")
+        done.update(zip(rest, linear(rest)))
+    for i in range(n):
+        doc, bode, seconds = done[i]
+        study.linear.append(doc)
+        if bode is not None:
+            study.bode = _arrays(bode)
+        t["linear"] += seconds
     study.timings = t
     return study

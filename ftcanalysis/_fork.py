@@ -1,0 +1,67 @@
+"""Work done in forked processes while this process goes on (kernels compiled, analyses run).
+
+A fork copies only the thread that calls it, and any lock another thread held stays held in
+the child; so work is forked only from a process's main thread while no other thread runs, and
+the processes started here start no thread in this one (a ``Pipe`` per process, no pool).
+"""
+
+import multiprocessing as mp
+import os
+import threading
+
+__all__ = ["usable_cores", "can_fork", "start"]
+
+
+def usable_cores():
+    """The cores this process may run on (1 where the platform cannot tell)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+
+
+def can_fork():
+    """Whether work may be forked from here: ``fork`` exists, at least two cores are usable,
+    and this is a main process whose main thread is its only thread."""
+    return ("fork" in mp.get_all_start_methods() and usable_cores() >= 2
+            and mp.parent_process() is None
+            and threading.current_thread() is threading.main_thread()
+            and threading.active_count() == 1)
+
+
+def _child(func, share, send):
+    try:
+        result = (True, func(share))
+    except BaseException:           # noqa: BLE001 - the parent does this share itself
+        result = (False, None)
+    send.send(result)
+    send.close()
+
+
+def start(func, shares):
+    """Start ``func(share)`` for each share in a forked process of its own.
+
+    Returns ``collect()``, which waits for the processes and returns their results in the order
+    of ``shares``; a share whose process failed (an exception, a signal) gives ``None``, and the
+    caller does it itself, so that its error is raised where it can be reported. The processes
+    are daemons: they end with this one.
+    """
+    ctx = mp.get_context("fork")
+    running = []
+    for share in shares:
+        recv, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_child, args=(func, share, send), daemon=True)
+        proc.start()
+        send.close()
+        running.append((proc, recv))
+
+    def collect():
+        out = []
+        for proc, recv in running:
+            try:
+                ok, value = recv.recv()
+            except (EOFError, OSError):
+                ok, value = False, None
+            recv.close()
+            proc.join()
+            out.append(value if ok else None)
+        return out
+
+    return collect
