@@ -542,7 +542,8 @@ def _cmd_report(args):
             print(f"ftc report: {message}", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    study = run_study(scenarios, progress=say, controllers=controllers)
+    # the linear analyses go on while the report draws the simulation's figures
+    study = run_study(scenarios, progress=say, controllers=controllers, wait=False)
     if tuned is not None:
         study.tuned = {"source": args.tuned, "gains": tuned}
     try:

@@ -219,13 +219,13 @@ def _attitude_tracker(att, name, scenario):
     return _ss(law, ["r", "rd", "rdd", "aq", "av"], "Ua", f"{name.replace('-', '_')}_{att}")
 
 
-def cascade_rho_min(ch, name, scenario):
+def cascade_rho_min(ch, name, scenario, cache=None):
     """Smallest effectiveness of the attitude actuator that keeps a horizontal cascade stable.
 
     The x (y) loop drives the pitch (roll) loop through the allocation and the command filter;
     here the attitude loop is not ideal but the channel's own linear attitude law with its
     feed-forward, behind an actuator of effectiveness rho. Angles are scaled by g so that the
-    whole cascade is in acceleration units.
+    whole cascade is in acceleration units. ``cache``: as in :func:`linear_analysis`.
     """
     ct = _ct()
     att = DRIVING_ANGLE[ch]
@@ -239,6 +239,9 @@ def cascade_rho_min(ch, name, scenario):
                  [[1, 0], [0, 1], [-w * w, -2 * z * w]], [[0], [0], [w * w]],
                  inputs=["U"], outputs=["r", "rd", "rdd"], name="filter")
     a_att, a_pos = channel_drag(att, scenario.vehicle), channel_drag(ch, scenario.vehicle)
+    key = ("cascade", w, z, a_att, a_pos) + _systems_key(K, tracker)
+    if cache is not None and key in cache:
+        return cache[key]
     att_plant = ct.ss([[0, 1], [0, -a_att]], [[0], [1]], np.eye(2), np.zeros((2, 1)),
                       inputs=["ua"], outputs=["aq", "av"], name="attitude")
     pos_plant = ct.ss([[0, 1], [0, -a_pos]], [[0, 0], [1, 1]], np.eye(2), np.zeros((2, 2)),
@@ -251,7 +254,10 @@ def cascade_rho_min(ch, name, scenario):
                                           inputs=["d"], outputs=["xq"],
                                           check_unused=False).A)
 
-    return _rho_min_affine(closed(0.0), closed(1.0))
+    rho_min = _rho_min_affine(closed(0.0), closed(1.0))
+    if cache is not None:
+        cache[key] = rho_min
+    return rho_min
 
 
 def loop_margins(L, plant=None, ctrl=None):
@@ -418,12 +424,16 @@ def _content(*matrices):
     return tuple((np.shape(m), np.asarray(m, dtype=float).tobytes()) for m in matrices)
 
 
+def _systems_key(*systems):
+    """A dictionary key of state-space systems' numbers (A, B, C, D; not their names)."""
+    return _content(*(m for sys_ in systems for m in (sys_.A, sys_.B, sys_.C, sys_.D)))
+
+
 def _margins(cache, L, plant=None, ctrl=None):
     """:func:`loop_margins`, looked up in ``cache`` (a dict, or None) by the systems' numbers."""
     if cache is None:
         return loop_margins(L, plant, ctrl)
-    systems = (L,) if plant is None else (L, plant, ctrl)
-    key = _content(*(m for sys_ in systems for m in (sys_.A, sys_.B, sys_.C, sys_.D)))
+    key = _systems_key(L) if plant is None else _systems_key(L, plant, ctrl)
     if key not in cache:
         cache[key] = loop_margins(L, plant, ctrl)
     return dict(cache[key])
@@ -448,7 +458,7 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps, cache=None):
     doc["at_faults"] = {"rho": rho, **{k: faulty.get(k) for k in MARGIN_KEYS}}
     doc["rho_min_with_bias"] = _rho_min_with_bias(ch, name, scenario, doc["rho_min"])
     if ch in DRIVING_ANGLE:
-        doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario)
+        doc["rho_min_attitude"] = cascade_rho_min(ch, name, scenario, cache)
     e_of_d = cl[1, 0]
     gains = {w: float(np.abs(e_of_d(1j * w))) for w in freqs}
     doc["disturbance_gain"] = {f"{w:g}": g for w, g in gains.items()}
@@ -529,9 +539,9 @@ def linear_analysis(scenario, controllers=None, cache=None):
         gets ``{"linear_model": False, "note": "no linear model"}`` in ``numbers`` and no
         python-control objects.
     cache : dict, optional
-        Margins of loops already analysed, keyed by the loops' numbers: the analyses of
-        several scenarios that share loops (the paper's five share most of them) compute each
-        loop's margins once.
+        Linearisations, margins and cascade limits already computed, keyed by everything they
+        depend on (the vehicle; the loops' numbers): the analyses of several scenarios that
+        share loops (the paper's five share most of them) compute each once.
 
     Returns
     -------
@@ -540,7 +550,13 @@ def linear_analysis(scenario, controllers=None, cache=None):
     controllers = controller_names() if controllers is None else list(controllers)
     for name in controllers:
         get_controller(name)
-    lin = linearize_hover(scenario.vehicle)
+    hover = ("hover", repr(scenario.vehicle))
+    if cache is not None and hover in cache:
+        lin = cache[hover]
+    else:
+        lin = linearize_hover(scenario.vehicle)
+        if cache is not None:
+            cache[hover] = lin
     out = LinearAnalysis(linearization=lin)
     loops_doc = {}
     for ch in CHANNELS:

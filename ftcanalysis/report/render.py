@@ -18,7 +18,7 @@ from .._config import to_toml
 from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
-from .._fork import usable_cores
+from .._fork import can_fork, start, usable_cores
 from .plots import bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
@@ -338,25 +338,19 @@ def _draw(jobs):
 
 def draw_all(jobs, workers=None):
     """``[func(*args) for func, args in jobs]``, drawn in up to ``workers`` forked processes
-    (default: the usable cores; matplotlib is CPU-bound and holds the GIL). Falls back to this
-    process where ``fork`` is not available. The results do not depend on the split (the SVGs
-    are deterministic). The jobs are dealt out round-robin in ``workers`` shares, one task
-    each, drawn without the cyclic garbage collector (a worker ends after its share)."""
-    import multiprocessing as mp
-
-    if workers is None:
-        workers = usable_cores()
-    workers = min(workers, len(jobs))
-    if workers < 2 or "fork" not in mp.get_all_start_methods():
+    (default: the usable cores; matplotlib is CPU-bound and holds the GIL), where
+    :func:`ftcanalysis._fork.can_fork`, else in this process. The jobs are dealt out
+    round-robin in ``workers`` shares, one process each, drawn without the cyclic garbage
+    collector; a forked process reads its jobs' inputs from the memory it shares with this one
+    (nothing is sent to it) and sends back their results. The results do not depend on the
+    split (the SVGs are deterministic); a share whose process failed is drawn here."""
+    workers = min(usable_cores() if workers is None else workers, len(jobs))
+    if workers < 2 or not can_fork():
         return _draw(jobs)
-    from concurrent.futures import ProcessPoolExecutor
-
     shares = [jobs[w::workers] for w in range(workers)]
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-        drawn = list(pool.map(_draw, shares))
     out = [None] * len(jobs)
-    for w, share in enumerate(drawn):
-        out[w::workers] = share
+    for w, (share, drawn) in enumerate(zip(shares, start(_draw, shares)())):
+        out[w::workers] = _draw(share) if drawn is None else drawn
     return out
 
 
@@ -380,6 +374,8 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     """Render the study into ``out_dir``: ``index.html``, ``metrics.json`` and ``data/`` (each
     scenario as TOML, each run's traces as CSV). With ``use_cache`` the figures and trace files
     of an earlier report with the same inputs are reused (:mod:`ftcanalysis.report.reuse`).
+    A study of ``run_study(..., wait=False)`` is completed once its simulation's figures are
+    drawn.
 
     Returns
     -------
@@ -393,11 +389,12 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     t0 = time.perf_counter()
     say("plotting")
     files = data_files(study)
+    drawn = reuse.figures([(scenario_figures, (s, study.results[i]))
+                           for i, s in enumerate(study.scenarios)], draw_all, use_cache)
+    study.complete()           # the linear analyses, computed meanwhile (run_study(wait=False))
     claims = findings.claims(study)
     margins = study.linear[0]["loops"] if study.linear else {}
-    drawn = reuse.figures([(scenario_figures, (s, study.results[i]))
-                           for i, s in enumerate(study.scenarios)]
-                          + [(bode_figures, (study.bode, margins))], draw_all, use_cache)
+    drawn += reuse.figures([(bode_figures, (study.bode, margins))], draw_all, use_cache)
     sections = []
     for i, s in enumerate(study.scenarios):
         figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]
@@ -444,8 +441,9 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     os.makedirs(out_dir, exist_ok=True)
     for i, s in enumerate(study.scenarios):
         write_atomic(os.path.join(out_dir, files["scenarios"][i]), to_toml(s.to_dict()))
-        for k, path in enumerate(files["traces"][i]):
-            reuse.write_traces(study.results[i], k, os.path.join(out_dir, path), use_cache)
+    # each CSV is written by one of the plot workers (formatting, about 0.1 s a run)
+    draw_all([(reuse.write_traces, (study.results[i], k, os.path.join(out_dir, path), use_cache))
+              for i in range(len(study.scenarios)) for k, path in enumerate(files["traces"][i])])
     timings = {**timings, "rendering": t2 - t1, "writing data": time.perf_counter() - t2}
     write_marker(out_dir, "ftc report")
     metrics_path = os.path.join(out_dir, "metrics.json")

@@ -61,6 +61,15 @@ class Study:
     bode: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     tuned: dict = field(default_factory=dict)
+    _finish: object = field(default=None, repr=False, compare=False)
+
+    def complete(self):
+        """Wait for the linear analyses of ``run_study(..., wait=False)`` (``linear``,
+        ``bode`` and ``timings["linear"]`` are filled then); returns the study."""
+        finish, self._finish = self._finish, None
+        if finish is not None:
+            finish()
+        return self
 
     def runs(self, i):
         """JSON documents of scenario ``i``'s runs (as ``ftc compare --json`` prints them)."""
@@ -120,13 +129,15 @@ def _linear_cached(study, i, use_cache):
     return use_cache and is_cached("linear", s, names) and (i > 0 or is_cached("bode", s, names))
 
 
-def run_study(scenarios, progress=None, use_cache=True, controllers=None):
+def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=True):
     """Simulate, check and linearise every scenario.
 
     When linear analyses are not cached, they are computed in a forked process (where
     :func:`ftcanalysis._fork.can_fork`) while this one simulates and checks; the documents do
     not depend on where they were computed, and the ``linear`` timing is then that process's
-    seconds, beside the ``simulation`` and ``symbolic`` ones.
+    seconds, beside the ``simulation`` and ``symbolic`` ones. With ``wait=False`` the study
+    returns once it is simulated and checked, and :meth:`Study.complete` waits for the linear
+    analyses (a report draws the simulation's figures meanwhile).
 
     Parameters
     ----------
@@ -165,16 +176,20 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None):
         study.checks.append(check(s, use_cache=use_cache))
         t["simulation"] += t1 - t0
         t["symbolic"] += clock() - t1
-    done = dict(zip(pending, collect()[0] or ())) if collect else {}
-    rest = [i for i in range(n) if i not in done]
-    if rest:
-        say(f"linear analysis of {len(rest)} scenarios")
-        done.update(zip(rest, linear(rest)))
-    for i in range(n):
-        doc, bode, seconds = done[i]
-        study.linear.append(doc)
-        if bode is not None:
-            study.bode = _arrays(bode)
-        t["linear"] += seconds
     study.timings = t
-    return study
+
+    def finish():
+        done = dict(zip(pending, collect()[0] or ())) if collect else {}
+        rest = [i for i in range(n) if i not in done]
+        if rest:
+            say(f"linear analysis of {len(rest)} scenarios")
+            done.update(zip(rest, linear(rest)))
+        for i in range(n):
+            doc, bode, seconds = done[i]
+            study.linear.append(doc)
+            if bode is not None:
+                study.bode = _arrays(bode)
+            t["linear"] += seconds
+
+    study._finish = finish
+    return study.complete() if wait else study
