@@ -9,7 +9,7 @@ import multiprocessing as mp
 import os
 import threading
 
-__all__ = ["usable_cores", "can_fork", "start"]
+__all__ = ["usable_cores", "can_fork", "start", "map_shares", "calls"]
 
 
 def usable_cores():
@@ -65,3 +65,24 @@ def start(func, shares):
         return out
 
     return collect
+
+
+def calls(jobs):
+    """``[func(*args) for func, args in jobs]``."""
+    return [func(*args) for func, args in jobs]
+
+
+def map_shares(jobs, run=calls, workers=None):
+    """``run(jobs)``, the jobs dealt out round-robin in up to ``workers`` shares (default: the
+    usable cores), each share run by ``run`` in a forked process where :func:`can_fork`, else
+    all in this one. A forked process reads its jobs from the memory it shares with this one
+    (nothing is sent to it) and sends back their results; a share whose process failed is run
+    here. ``run`` must give one result per job, independent of how the jobs are split."""
+    workers = min(usable_cores() if workers is None else workers, len(jobs))
+    if workers < 2 or not can_fork():
+        return run(jobs)
+    shares = [jobs[w::workers] for w in range(workers)]
+    out = [None] * len(jobs)
+    for w, (share, done) in enumerate(zip(shares, start(run, shares)())):
+        out[w::workers] = run(share) if done is None else done
+    return out

@@ -18,7 +18,7 @@ from .._config import to_toml
 from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
-from .._fork import can_fork, start, usable_cores
+from .._fork import calls, map_shares
 from .plots import bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
@@ -318,11 +318,6 @@ def versions():
     return out
 
 
-def _call(job):
-    func, args = job
-    return func(*args)
-
-
 def _draw(jobs):
     """The jobs drawn with the cyclic garbage collector off: matplotlib makes many short-lived
     reference cycles, and each collection walks every object of the process (the analyses'
@@ -330,28 +325,18 @@ def _draw(jobs):
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return [_call(job) for job in jobs]
+        return calls(jobs)
     finally:
         if enabled:
             gc.enable()
 
 
 def draw_all(jobs, workers=None):
-    """``[func(*args) for func, args in jobs]``, drawn in up to ``workers`` forked processes
-    (default: the usable cores; matplotlib is CPU-bound and holds the GIL), where
-    :func:`ftcanalysis._fork.can_fork`, else in this process. The jobs are dealt out
-    round-robin in ``workers`` shares, one process each, drawn without the cyclic garbage
-    collector; a forked process reads its jobs' inputs from the memory it shares with this one
-    (nothing is sent to it) and sends back their results. The results do not depend on the
-    split (the SVGs are deterministic); a share whose process failed is drawn here."""
-    workers = min(usable_cores() if workers is None else workers, len(jobs))
-    if workers < 2 or not can_fork():
-        return _draw(jobs)
-    shares = [jobs[w::workers] for w in range(workers)]
-    out = [None] * len(jobs)
-    for w, (share, drawn) in enumerate(zip(shares, start(_draw, shares)())):
-        out[w::workers] = _draw(share) if drawn is None else drawn
-    return out
+    """``[func(*args) for func, args in jobs]`` (figures), drawn in up to ``workers`` forked
+    processes (default: the usable cores; matplotlib is CPU-bound and holds the GIL) without
+    the cyclic garbage collector (:func:`ftcanalysis._fork.map_shares`). The SVGs do not depend
+    on the split."""
+    return map_shares(jobs, _draw, workers)
 
 
 def _period(study, i):
@@ -441,9 +426,10 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     os.makedirs(out_dir, exist_ok=True)
     for i, s in enumerate(study.scenarios):
         write_atomic(os.path.join(out_dir, files["scenarios"][i]), to_toml(s.to_dict()))
-    # each CSV is written by one of the plot workers (formatting, about 0.1 s a run)
-    draw_all([(reuse.write_traces, (study.results[i], k, os.path.join(out_dir, path), use_cache))
-              for i in range(len(study.scenarios)) for k, path in enumerate(files["traces"][i])])
+    # the CSVs are written in forked processes too (formatting, about 0.1 s a run)
+    map_shares([(reuse.write_traces, (study.results[i], k, os.path.join(out_dir, path),
+                                      use_cache))
+                for i in range(len(study.scenarios)) for k, path in enumerate(files["traces"][i])])
     timings = {**timings, "rendering": t2 - t1, "writing data": time.perf_counter() - t2}
     write_marker(out_dir, "ftc report")
     metrics_path = os.path.join(out_dir, "metrics.json")
