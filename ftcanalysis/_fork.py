@@ -9,7 +9,7 @@ import multiprocessing as mp
 import os
 import threading
 
-__all__ = ["usable_cores", "can_fork", "start", "map_shares", "calls"]
+__all__ = ["usable_cores", "can_fork", "die_with_parent", "start", "map_shares", "calls"]
 
 
 def usable_cores():
@@ -26,7 +26,25 @@ def can_fork():
             and threading.active_count() == 1)
 
 
-def _child(func, share, send):
+def die_with_parent(parent):
+    """Make this (child) process die with its parent ``parent`` (a pid): ``kill -9`` of a
+    command must not leave its workers running (Linux's ``PR_SET_PDEATHSIG``)."""
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL))     # PR_SET_PDEATHSIG: killed with the parent
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:                       # the parent died before that took effect
+        os._exit(1)
+
+
+def _child(func, share, send, parent):
+    die_with_parent(parent)
     try:
         result = (True, func(share))
     except BaseException:           # noqa: BLE001 - the parent does this share itself
@@ -41,13 +59,13 @@ def start(func, shares):
     Returns ``collect()``, which waits for the processes and returns their results in the order
     of ``shares``; a share whose process failed (an exception, a signal) gives ``None``, and the
     caller does it itself, so that its error is raised where it can be reported. The processes
-    are daemons: they end with this one.
+    end with this one, even when it is killed.
     """
     ctx = mp.get_context("fork")
     running = []
     for share in shares:
         recv, send = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=_child, args=(func, share, send), daemon=True)
+        proc = ctx.Process(target=_child, args=(func, share, send, os.getpid()), daemon=True)
         proc.start()
         send.close()
         running.append((proc, recv))

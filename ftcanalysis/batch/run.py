@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass
 
 from .._config import build
+from .._fork import die_with_parent
 from .._output import MARKER, SWEEP_FILES, dumps, write_atomic, write_marker
 from ..controllers import plugin_paths
 from ..metrics import METRIC_NAMES
@@ -208,22 +209,7 @@ def _worker_init(queue, parent):
     """Set up a pool worker: its progress queue, and death with its parent (``kill -9`` of a
     sweep must not leave workers, and through them the resource tracker, running)."""
     _WORKER["progress"] = queue
-    _die_with_parent(parent)
-
-
-def _die_with_parent(parent):
-    import ctypes
-    import signal
-    import sys
-
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, int(signal.SIGKILL))     # PR_SET_PDEATHSIG: killed with the parent
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:                       # the parent died before that took effect
-        os._exit(1)
+    die_with_parent(parent)
 
 
 def _worker_chunk(base, axis_keys, items, plugins):

@@ -61,7 +61,7 @@ class Study:
     bode: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     tuned: dict = field(default_factory=dict)
-    _finish: object = field(default=None, repr=False, compare=False)
+    _finish: object = field(default=None, init=False, repr=False, compare=False)
 
     def complete(self):
         """Wait for the linear analyses of ``run_study(..., wait=False)`` (``linear``,
