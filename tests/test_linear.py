@@ -266,6 +266,44 @@ def test_python_control_margin_is_the_one_nearest_to_one(analysis):
                 assert L.name == f"loop_{ch}_{name.replace('-', '_')}"
 
 
+def test_disk_margins_against_the_sensitivity_by_hand(analysis):
+    """Balanced disk margins (skew 0; Seiler, Packard and Gahinet 2020): alpha = 1 / max |S - 1/2|
+    over frequency, S = 1 / (1 + L); gain margin 20 log10((1 + alpha/2) / (1 - alpha/2)) dB,
+    phase margin 2 atan(alpha / 2). L(jw) = C (jwI - A)^-1 B + D from the loop's matrices with
+    NumPy on a dense grid, the peak refined with SciPy. python-control evaluates a 1,200-point
+    grid over 1e-3 .. 1e3 rad/s, so its alpha lies at or above the true minimum, within 1e-4."""
+    from scipy.optimize import minimize_scalar
+
+    def s_half(L, w):
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
+        n = A.shape[0]
+        resp = np.array([(C @ np.linalg.solve(1j * x * np.eye(n) - A, B) + D)[0, 0]
+                         for x in np.atleast_1d(w)])
+        return np.abs(1.0 / (1.0 + resp) - 0.5)
+
+    checked = 0
+    for ch, by in analysis.loops.items():
+        for name, L in by.items():
+            m = analysis.numbers["loops"][ch][name]
+            if m.get("disk_margin") is None:
+                continue
+            w = np.logspace(-3, 3, 6001)
+            peak = s_half(L, w)
+            k = int(np.argmax(peak))
+            lo, hi = np.log10(w[max(k - 1, 0)]), np.log10(w[min(k + 1, len(w) - 1)])
+            best = minimize_scalar(lambda x: -s_half(L, 10.0 ** x)[0], bounds=(lo, hi),
+                                   method="bounded", options={"xatol": 1e-10})
+            alpha = 1.0 / max(-best.fun, peak[k])
+            assert alpha * (1 - 1e-12) <= m["disk_margin"] <= alpha * (1 + 1e-4), (ch, name)
+            a = m["disk_margin"]
+            assert m["disk_gain_margin"] == pytest.approx(
+                20 * np.log10((1 + a / 2) / (1 - a / 2)) if a < 2 else np.inf, rel=1e-9)
+            assert m["disk_phase_margin_deg"] == pytest.approx(
+                np.degrees(2 * np.arctan(a / 2)), rel=1e-9), (ch, name)
+            checked += 1
+    assert checked >= 12
+
+
 _STUDY = """
 import json, sys
 from ftcanalysis.report.study import run_study
