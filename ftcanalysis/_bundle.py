@@ -71,7 +71,8 @@ def install(dispatcher, folder=FOLDER):
     except AttributeError:
         return False
     files = (_load_manifest(folder) or {}).get(base)
-    if not files or (target / f"{base}.nbi").exists():
+    if (not files or any(Path(name).name != name for name in files)
+            or (target / f"{base}.nbi").exists()):
         return False
     try:
         target.mkdir(parents=True, exist_ok=True)

@@ -278,7 +278,11 @@ def test_shipped_cache_files_are_copied_only_when_they_were_compiled_here(tmp_pa
     assert copied is True and f(3.0) == 6.0
     assert (sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values())) == (1, 0)
     assert ships_to(tmp_path / "c", None, "tiny_d")[0] is False      # already there
-    (shipped / "manifest.json").write_text(json.dumps({**doc, "files": {}}))
-    _bundle._load_manifest.cache_clear()
-    assert ships_to(tmp_path / "e", None, "tiny_e")[0] is False
+    # the function not listed; a listed file that is not a plain file name
+    (tmp_path / "outside.nbc").write_bytes(b"not numba's")
+    for files in ({}, {base: ["../outside.nbc", f"{base}.nbi"]}):
+        (shipped / "manifest.json").write_text(json.dumps({**doc, "files": files}))
+        _bundle._load_manifest.cache_clear()
+        assert ships_to(tmp_path / "e", None, f"tiny_e{len(files)}")[0] is False
+    assert not any((tmp_path / "e").rglob("*.nb*"))
     _bundle._load_manifest.cache_clear()
