@@ -26,7 +26,8 @@ class BuildWithKernels(build_py):
         shutil.rmtree(dest, ignore_errors=True)      # never ship an earlier build's files
         if getattr(self, "editable_mode", False) or os.environ.get("FTC_BUNDLE") == "0":
             return
-        # the build's own sys.path: pip's isolated build environment is on it, not on PATH
+        # the build's own sys.path, which holds pip's isolated build environment (a PYTHONPATH
+        # of the build folder alone would lose it)
         path = [os.path.abspath(self.build_lib), *(p for p in sys.path if p)]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
         p = subprocess.run([sys.executable, "-m", "ftcanalysis._bundle", dest], env=env,
