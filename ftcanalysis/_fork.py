@@ -7,9 +7,13 @@ the processes started here start no thread in this one (a ``Pipe`` per process, 
 
 import multiprocessing as mp
 import os
+import signal
 import threading
 
 __all__ = ["usable_cores", "can_fork", "die_with_parent", "start", "map_shares", "calls"]
+
+#: The signals that stop a command (the CLI handles them in the parent only).
+_STOPS = {signal.SIGINT, signal.SIGTERM}
 
 
 def usable_cores():
@@ -44,6 +48,12 @@ def die_with_parent(parent):
 
 
 def _child(func, share, send, parent):
+    # Ctrl-C reaches the whole process group: the parent handles it and this process ends with
+    # the parent; SIGTERM (how the parent ends it at exit) ends it without a handler's traceback.
+    # Both were blocked across the fork (start), so the parent's handlers never run here.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)
     die_with_parent(parent)
     try:
         result = (True, func(share))
@@ -63,12 +73,17 @@ def start(func, shares):
     """
     ctx = mp.get_context("fork")
     running = []
-    for share in shares:
-        recv, send = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=_child, args=(func, share, send, os.getpid()), daemon=True)
-        proc.start()
-        send.close()
-        running.append((proc, recv))
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)    # held until after the forks
+    try:
+        for share in shares:
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_child, args=(func, share, send, os.getpid()),
+                               daemon=True)
+            proc.start()
+            send.close()
+            running.append((proc, recv))
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
     def collect():
         out = []
