@@ -427,9 +427,12 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     for i, s in enumerate(study.scenarios):
         write_atomic(os.path.join(out_dir, files["scenarios"][i]), to_toml(s.to_dict()))
     # the CSVs are written in forked processes too (formatting, about 0.1 s a run)
-    map_shares([(reuse.write_traces, (study.results[i], k, os.path.join(out_dir, path),
-                                      use_cache))
-                for i in range(len(study.scenarios)) for k, path in enumerate(files["traces"][i])])
+    added = map_shares([(reuse.write_traces, (study.results[i], k, os.path.join(out_dir, path),
+                                              use_cache))
+                        for i in range(len(study.scenarios))
+                        for k, path in enumerate(files["traces"][i])])
+    if any(added):
+        reuse.trim_traces()       # once, after the files are written
     timings = {**timings, "rendering": t2 - t1, "writing data": time.perf_counter() - t2}
     write_marker(out_dir, "ftc report")
     metrics_path = os.path.join(out_dir, "metrics.json")

@@ -20,7 +20,7 @@ import numpy as np
 from .._cache import cache_dir, load_json, store_json, trim
 from .._output import write_atomic
 
-__all__ = ["digest", "figures", "write_traces", "MAX_BYTES"]
+__all__ = ["digest", "figures", "write_traces", "trim_traces", "MAX_BYTES"]
 
 #: Largest size of each of the two caches (figures, trace files); the least recently used
 #: entries go first.
@@ -88,29 +88,40 @@ def figures(jobs, draw, use_cache=True):
         out[i] = figs
         if use_cache:
             store_json("figures", keys[i], [list(f) for f in figs])
-    if missing and use_cache and cache_dir("figures") is not None:
-        trim(cache_dir("figures"), MAX_BYTES)
+    folder = cache_dir("figures") if missing and use_cache else None
+    if folder is not None:
+        trim(folder, MAX_BYTES)
     return [[tuple(f) for f in figs] for figs in out]
 
 
 def write_traces(result, i, path, use_cache=True):
     """Write run ``i``'s trace CSV to ``path`` (atomically), copying the file of an earlier
-    report with the same traces and columns when the cache holds one."""
+    report with the same traces and columns when the cache holds one. Returns whether a file
+    was added to the cache (then :func:`trim_traces` keeps it within :data:`MAX_BYTES`)."""
     folder = cache_dir("traces") if use_cache else None
     if folder is None:
         result.to_csv(path, i)
-        return
+        return False
     name = digest(result.trace_names, result.traces[i, :result.trace_rows[i]])[:40] + ".csv"
     cached = os.path.join(folder, name)
     if not os.path.exists(cached):
         result.to_csv(path, i)
-        with contextlib.suppress(OSError):        # the cache is an optimisation
+        try:
             write_atomic(cached, _blocks(path))
-            trim(folder, MAX_BYTES)
-        return
+        except OSError:                           # the cache is an optimisation
+            return False
+        return True
     with contextlib.suppress(OSError):
         os.utime(cached)
     write_atomic(path, _blocks(cached))
+    return False
+
+
+def trim_traces():
+    """Keep the trace-file cache within :data:`MAX_BYTES` (the least recently used go)."""
+    folder = cache_dir("traces")
+    if folder is not None:
+        trim(folder, MAX_BYTES)
 
 
 def _blocks(path, size=2**20):
