@@ -130,12 +130,9 @@ class FaultSpec:
 @njit(inline="always")
 def apply_fault(t, U, fp, u):
     """Applied inputs ``u`` (shape (4,)) from commanded ``U`` at time ``t`` (s)."""
-    if t >= fp[_ONSET]:
-        for i in range(_INPUTS):
-            u[i] = fp[_RHO + i] * U[i] + fp[_BIAS + i]
-    else:
-        for i in range(_INPUTS):
-            u[i] = U[i]
+    faulty = t >= fp[_ONSET]
+    for i in range(_INPUTS):   # one loop, no loop in a branch: no reference counting (metrics)
+        u[i] = fp[_RHO + i] * U[i] + fp[_BIAS + i] if faulty else U[i]
 
 
 @njit(internal=True)

@@ -64,7 +64,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "8"
+_TEMPLATE_VERSION = "9"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R = STATE.at, REFERENCE.at
@@ -72,16 +72,22 @@ _S, _R = STATE.at, REFERENCE.at
 
 @njit(inline="always")
 def diverged(x, ref, tilt, bound):
-    """Status code (:data:`STATUS`) of a state against its reference and the limits."""
-    for i in range(N_STATES):
-        if not np.isfinite(x[i]):
-            return 1
-    if abs(x[_S.roll]) > tilt or abs(x[_S.pitch]) > tilt:
-        return 2
+    """Status code (:data:`STATUS`) of a state against its reference and the limits.
+
+    One exit and no branch around a loop, so that numba's reference-count pruning removes the
+    incref / decref of the arrays once this is inlined into a kernel's time loop (the checks
+    come in reverse order of precedence instead).
+    """
+    code = 0
     dx, dy, dz = x[_S.x] - ref[_R.x], x[_S.y] - ref[_R.y], x[_S.z] - ref[_R.z]
     if dx * dx + dy * dy + dz * dz > bound * bound:
-        return 3
-    return 0
+        code = 3
+    if abs(x[_S.roll]) > tilt or abs(x[_S.pitch]) > tilt:
+        code = 2
+    for i in range(N_STATES):
+        if not np.isfinite(x[i]):
+            code = 1
+    return code
 
 
 @njit(inline="always")
@@ -273,13 +279,18 @@ _ROTOR_INIT = '''        tau = veh[{v_tau}]
         rot[:] = 0.0
 '''
 _MEASURE = {
-    "ideal": "                y = x             # measurement stage: the true state\n",
+    "ideal": "",
     "sensors": "                measure(x, sp, hist, k // control_every, y, sensor_noise)\n",
 }
-_MEASURE_INIT = '''        sp = sp_runs[r]
+_MEASURE_INIT = {
+    # the true state: bound once a run, not at every control instant (a rebinding in the loop
+    # costs an atomic incref and decref a step)
+    "ideal": "        y = x\n",
+    "sensors": '''        sp = sp_runs[r]
         start_sensors(sp, sensor_noise)
         hist = history(sp, N_STATES)
-'''
+''',
+}
 _WIND_INIT = '''        wp = wp_runs[r]
         start_wind(wp, wz, gusts)
 '''
@@ -313,7 +324,6 @@ def _source(comp):
     errors = "".join(f"                err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
                      for j, a in enumerate(("roll", "pitch", "yaw")))
     rotors = comp.actuator == "rotors"
-    sensors = comp.measurement == "sensors"
     wind = comp.environment == "wind"
     # the stages' columns follow the controller's outputs in out_cols (see the simulator)
     stage_trace = "".join(f"                row[out_cols[N_OUT + {j}]] = {_STAGE_VALUES[c]}\n"
@@ -323,7 +333,7 @@ def _source(comp):
         wind_init=_WIND_INIT if wind else "",
         wind_pre=(_WIND_PRE.format(v_k1=VEHICLE["K1"], v_m=VEHICLE["mass"]) if wind else ""),
         measure=_MEASURE[comp.measurement],
-        measure_init=_MEASURE_INIT if sensors else "",
+        measure_init=_MEASURE_INIT[comp.measurement],
         label=(f"controller {comp.controller!r}, measurement {comp.measurement!r}, actuator "
                f"{comp.actuator!r}"),
         actuate=_ACTUATE[comp.actuator].format(r_steps=ROTOR_OUT["steps"],

@@ -108,19 +108,20 @@ def accumulate(acc, t, dt, err, U, U_prev, steady, first):
     first : bool
         Whether this is the run's first sample (it defines the step of step-like references).
     """
-    if first:
-        for i in range(3):
+    # Branches inside the loops, not loops inside branches: numba's reference-count pruning
+    # then removes every incref / decref of the arguments (atomic, on arrays both threads share).
+    for i in range(3):
+        if first:
             acc[_STEP + i] = err[i]
             acc[_OVER + i] = -np.inf
             acc[_LAST_OUT + i] = -1.0
             acc[_AT10 + i] = -1.0
             acc[_AT90 + i] = -1.0
-    for w in range(2):
-        if w == 1 and not steady:
-            break
+    for w in range(2 if steady else 1):
         o = w * _WINDOW
-        if acc[o + _COUNT] > 0:
-            for i in range(4):
+        moved = acc[o + _COUNT] > 0
+        for i in range(4):
+            if moved:
                 acc[o + _TV + i] += abs(U[i] - U_prev[i])
         acc[o + _COUNT] += 1.0
         for i in range(6):

@@ -81,21 +81,35 @@ def uniform(g):
 
 @njit(inline="always")
 def normal(g):
-    """A standard normal draw (ziggurat)."""
-    while True:
+    """A standard normal draw (ziggurat).
+
+    Written with one exit (flags, no ``return`` inside the loops): two inlined draws with
+    returns in their loops defeat numba's reference-count pruning, which then increfs and
+    decrefs the arrays around them at every step of a kernel (tests/test_kernel_ir.py).
+    """
+    out = 0.0
+    searching = True
+    while searching:
         bits = _bits(g)
         u = 2.0 * _unit(bits) - 1.0
         i = int(bits & _BLOCK)
         if abs(u) < _ZR[i]:                  # inside the block's rectangle
-            return u * _ZX[i]
-        if i == 0:                           # the base block: the tail beyond _TAIL
-            while True:
+            out = u * _ZX[i]
+            searching = False
+        elif i == 0:                         # the base block: the tail beyond _TAIL
+            tail = True
+            while tail:
                 x = math.log(uniform(g)) / _TAIL
                 y = math.log(uniform(g))
                 if -2.0 * y >= x * x:
-                    return x - _TAIL if u < 0.0 else _TAIL - x
-        x = u * _ZX[i]                       # the wedge: accept under the density
-        f0 = math.exp(-0.5 * (_ZX[i] * _ZX[i] - x * x))
-        f1 = math.exp(-0.5 * (_ZX[i + 1] * _ZX[i + 1] - x * x))
-        if f1 + uniform(g) * (f0 - f1) < 1.0:
-            return x
+                    out = x - _TAIL if u < 0.0 else _TAIL - x
+                    tail = False
+            searching = False
+        else:                                # the wedge: accept under the density
+            x = u * _ZX[i]
+            f0 = math.exp(-0.5 * (_ZX[i] * _ZX[i] - x * x))
+            f1 = math.exp(-0.5 * (_ZX[i + 1] * _ZX[i + 1] - x * x))
+            if f1 + uniform(g) * (f0 - f1) < 1.0:
+                out = x
+                searching = False
+    return out

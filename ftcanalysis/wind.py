@@ -98,22 +98,22 @@ def wind_step(wp, z, dt, first, W, g):
     ``first``: start the u filter from its stationary distribution and the others at rest.
     """
     W[0], W[1], W[2] = wp[_W.mean_0], wp[_W.mean_1], wp[_W.mean_2]
-    if wp[_W.kind] != _DRYDEN:
-        return
-    V = wp[_W.V]
-    a = math.exp(-V * dt / wp[_W.L_u])
-    if first:
-        z[_Z.u] = wp[_W.sigma_u] * normal(g)
-    else:
-        z[_Z.u] = (a * z[_Z.u]
-                   + wp[_W.sigma_u] * math.sqrt(1.0 - a * a) * normal(g))
-    z[_Z.v1], z[_Z.v2], gv = _second_order(z[_Z.v1], z[_Z.v2], wp[_W.sigma_v], wp[_W.L_v], V,
-                                           dt, normal(g))
-    z[_Z.w1], z[_Z.w2], gw = _second_order(z[_Z.w1], z[_Z.w2], wp[_W.sigma_w], wp[_W.L_w], V,
-                                           dt, normal(g))
-    W[0] += z[_Z.u]
-    W[1] += gv
-    W[2] += gw
+    # a loop of one or no pass, not an ``if``: a draw's loops inside a branch defeat numba's
+    # reference-count pruning (an atomic incref and decref of every array argument at every
+    # step, tests/test_kernel_ir.py)
+    for _ in range(1 if wp[_W.kind] == _DRYDEN else 0):
+        V = wp[_W.V]
+        a = math.exp(-V * dt / wp[_W.L_u])
+        n = normal(g)
+        z[_Z.u] = (wp[_W.sigma_u] * n if first
+                   else a * z[_Z.u] + wp[_W.sigma_u] * math.sqrt(1.0 - a * a) * n)
+        z[_Z.v1], z[_Z.v2], gv = _second_order(z[_Z.v1], z[_Z.v2], wp[_W.sigma_v], wp[_W.L_v],
+                                               V, dt, normal(g))
+        z[_Z.w1], z[_Z.w2], gw = _second_order(z[_Z.w1], z[_Z.w2], wp[_W.sigma_w], wp[_W.L_w],
+                                               V, dt, normal(g))
+        W[0] += z[_Z.u]
+        W[1] += gv
+        W[2] += gw
 
 
 def dryden_psd(axis, omega, sigma, L, V):
