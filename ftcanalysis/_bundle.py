@@ -93,10 +93,11 @@ def install(dispatcher, folder=FOLDER):
 
 def _shipped():
     """The dispatchers :func:`build` compiles: every built-in scenario's kernel under every
-    built-in controller, and the plant's batch right-hand side."""
+    built-in controller, the plant's batch right-hand side and the disturbance signal."""
     import numpy as np
 
     from .controllers import controller_names
+    from .disturbances import _signal
     from .kernel import build_kernel
     from .model.dynamics import _rhs_batch, rhs
     from .scenarios import builtin_names, load_scenario
@@ -109,7 +110,7 @@ def _shipped():
     simulate([s for s, _ in runs], [c for _, c in runs], traces=False)
     rhs(np.zeros((1, 12)), np.zeros((1, 4)))
     comps = dict.fromkeys(composition_of(s, c) for s, c in runs)
-    return [build_kernel(comp) for comp in comps] + [_rhs_batch]
+    return [build_kernel(comp) for comp in comps] + [_rhs_batch, _signal]
 
 
 def build(dest):

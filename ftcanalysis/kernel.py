@@ -41,7 +41,7 @@ from .layout import Layout
 from .metrics import ROTOR_ACCUMULATORS as ROTOR_OUT
 from .scenarios import DivergenceLimits
 from .controllers import get_controller, source_key
-from .disturbances import evaluate
+from .disturbances import SIGNAL, evaluate
 from .model.dynamics import VEHICLE, plant_rhs
 from .sensors import MEASURED
 from .wind import WIND_TRACE
@@ -64,10 +64,10 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "9"
+_TEMPLATE_VERSION = "10"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
-_S, _R = STATE.at, REFERENCE.at
+_S, _R, _SG = STATE.at, REFERENCE.at, SIGNAL.at
 
 
 @njit(inline="always")
@@ -91,16 +91,20 @@ def diverged(x, ref, tilt, bound):
 
 
 @njit(inline="always")
-def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw):
+def rk4(x, u, t, dt, table, sig, row, veh, k1, k2, k3, k4, xt, d, dw):
     """One RK4 step of the plant with ``u`` and the wind's drag acceleration ``dw`` (x, y, z;
     zeros in still air) held.
 
-    ``k1`` must hold F(t, x) on entry; on return ``d`` holds the disturbances at ``t + dt``
-    (the next step's ``d(t)``, without ``dw``).
+    The disturbances are those of the run's ``table`` plus row ``row`` of a precomputed signal
+    ``sig`` (:func:`ftcanalysis.disturbances.signal`; one of the two is zero). ``k1`` must hold
+    F(t, x) on entry; on return ``d`` holds the disturbances at ``t + dt`` (the next step's
+    ``d(t)``, without ``dw``).
     """
     for i in range(N_STATES):
         xt[i] = x[i] + 0.5 * dt * k1[i]
     evaluate(t + 0.5 * dt, table, d)
+    for i in range(6):
+        d[i] += sig[row, _SG.half_x + i]
     for i in range(3):
         d[i] += dw[i]
     plant_rhs(xt, u, d, veh, k2)
@@ -110,6 +114,8 @@ def rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw):
     for i in range(N_STATES):
         xt[i] = x[i] + dt * k3[i]
     evaluate(t + dt, table, d)
+    for i in range(6):
+        d[i] += sig[row, _SG.end_x + i]
     for i in range(3):
         d[i] += dw[i]
     plant_rhs(xt, u, d, veh, k4)
@@ -191,8 +197,9 @@ N_OUT = {n_out}
 
 @cached_njit()
 def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_runs,
-              n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, every, out_cols,
-              acc_runs, trace_runs, status, t_end, rows_written, rotor_runs):
+              n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, sig_base_runs,
+              sig_stride_runs, every, out_cols, signal, acc_runs, trace_runs, status, t_end,
+              rows_written, rotor_runs):
     cs = np.empty(N_CSTATE)
     out = np.empty(N_OUT)
     ref = np.empty({n_ref})
@@ -221,7 +228,10 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
         code = 0
         t_stop = n_steps * dt
         dt_control = dt * control_every
+        sig_base, sig_stride = sig_base_runs[r], sig_stride_runs[r]
         evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
+        for i in range(6):
+            d[i] += signal[sig_base, i]   # a block's first row: d(0) in both halves
 {rotor_init}{measure_init}{wind_init}        for k in range(n_steps + 1):
             t = k * dt
             reference(t, tp, ref)
@@ -256,7 +266,8 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                     row[{c_dext} + i] = d[i]
 {stage_trace}                rows += 1
             if not last:
-                rk4(x, u, t, dt, table, veh, k1, k2, k3, k4, xt, d, dw)
+                rk4(x, u, t, dt, table, signal, sig_base + 1 + k * sig_stride, veh, k1, k2, k3,
+                    k4, xt, d, dw)
         status[r], t_end[r], rows_written[r] = code, t_stop, rows
 '''
 
@@ -439,8 +450,9 @@ def build_kernel(comp):
     Returns
     -------
     numba dispatcher
-        ``run_batch(x0, veh, fp, tp, p, table, lim, dt, n_steps, control_every, transient,
-        every, out_cols, acc, trace, status, t_end, rows)``; see :mod:`ftcanalysis.simulator`.
+        ``run_batch(x0, veh, fp, tp, p, table, lim, dt, n_steps, control_every, transient, sp,
+        wp, sig_base, sig_stride, every, out_cols, signal, acc, trace, status, t_end, rows,
+        rotors)``; see :mod:`ftcanalysis.simulator`.
         It compiles (or loads from numba's cache) on its first call.
     """
     key = comp.key()

@@ -22,7 +22,7 @@ from ._config import ConfigError
 from . import _fork
 from ._output import write_atomic
 from .controllers import get_controller
-from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
+from .disturbances import N_TERM_FIELDS, SIGNAL, TERM, evaluate, signal, terms
 from .faults import apply_fault
 from .kernel import (LIMITS, ROTOR_OUT, STAGE_COLUMNS, STATUS, TRACE_BASE, Composition,
                      build_kernel, stage_columns)
@@ -233,8 +233,10 @@ def _pack(scenarios, cls):
     n_terms = max(1, max(len(t) for t in tables))
     table = np.zeros((n, n_terms, N_TERM_FIELDS))
     table[:, :, TERM["start"]] = np.inf   # padding rows never start
+    sig_base, sig_stride, signal = _signals(scenarios, tables)
     for r, t in enumerate(tables):
-        table[r, :len(t)] = t
+        if not sig_stride[r]:               # the precomputed signal replaces the table
+            table[r, :len(t)] = t
     return dict(
         x0=np.zeros((n, N_STATES)),
         veh=np.array([s.vehicle.pack() for s in scenarios]),
@@ -249,7 +251,44 @@ def _pack(scenarios, cls):
         transient=np.array([s.steady_from for s in scenarios]),
         sp=np.array([s.sensors.pack(s.dt * s.control_every, s.seed) for s in scenarios]),
         wp=np.array([s.wind.pack(s.seed) for s in scenarios]),
+        sig_base=sig_base,
+        sig_stride=sig_stride,
+        signal=signal,
     )
+
+
+#: Most memory (bytes) the precomputed disturbance signals of one batch may take; runs past it
+#: evaluate their disturbances at every step.
+SIGNAL_BUDGET = 256 * 2**20
+
+
+def _signals(scenarios, tables, budget=None):
+    """The disturbance signals of the runs, one per distinct (terms, time step).
+
+    Returns ``(base, stride, signal)``: run ``r`` reads row ``base[r] + 1 + k * stride[r]`` of
+    ``signal`` at step ``k`` (:func:`ftcanalysis.disturbances.signal`). Runs without terms, and
+    runs whose signal would exceed :data:`SIGNAL_BUDGET`, read the two zero rows at the top
+    (stride 0) and keep their table.
+    """
+    budget = SIGNAL_BUDGET if budget is None else budget
+    n = len(scenarios)
+    base, stride = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    keys = [(t.tobytes(), s.dt) if len(t) else None for s, t in zip(scenarios, tables)]
+    steps = {}
+    for key, s in zip(keys, scenarios):
+        if key is not None:
+            steps[key] = max(steps.get(key, 0), s.n_steps)
+    blocks, length, index = [np.zeros((2, SIGNAL.size))], 2, {}
+    for r, key in enumerate(keys):
+        if key is None:
+            continue
+        if key not in index and (length + steps[key] + 1) * SIGNAL.size * 8 <= budget:
+            index[key] = length
+            blocks.append(signal(tables[r], scenarios[r].dt, steps[key]))
+            length += steps[key] + 1
+        if key in index:
+            base[r], stride[r] = index[key], 1
+    return base, stride, np.concatenate(blocks)
 
 
 def _needs_compiling(kernel):
@@ -414,8 +453,10 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
                    np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m, dtype=np.int64),
                    np.full((m, ROTOR_OUT.size), np.nan)]
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
-                   p["n_steps"], p["control_every"], p["transient"], p["sp"], p["wp"]]
-        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols), outputs))
+                   p["n_steps"], p["control_every"], p["transient"], p["sp"], p["wp"],
+                   p["sig_base"], p["sig_stride"]]
+        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols, p["signal"]),
+                      outputs))
     _precompile([(comp, call) for comp, call in zip(groups, calls)])
     _run_calls(calls)
     for idx, call in zip(groups.values(), calls):
@@ -463,7 +504,8 @@ def closed_loop_step(scenario, controller):
     """
     cls = get_controller(controller)
     p = _pack([scenario], cls)
-    veh, fp, tp, gains, table = p["veh"][0], p["fp"][0], p["tp"][0], p["p"][0], p["table"][0]
+    veh, fp, tp, gains = p["veh"][0], p["fp"][0], p["tp"][0], p["p"][0]
+    table = terms(scenario.scaled_disturbances, scenario.seed)   # the kernel's may be a signal
     dt = float(p["dt"][0]) * int(p["control_every"][0])
     out, ref, d = np.full(cls.outputs.size, np.nan), np.empty(N_REF), np.empty(6)
     u_index = [cls.outputs[f"U{i}"] for i in range(1, 5)]

@@ -329,9 +329,11 @@ from ftcanalysis import kernel
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import compare
 assert ftcanalysis.__file__.startswith(sys.argv[1]), ftcanalysis.__file__
+from ftcanalysis.disturbances import _signal
 r = compare(load_scenario("paper-fault-accel"), ["pid", "smc", "ndo-smc"])
-print(json.dumps({"hits": [sum(k.stats.cache_hits.values()) for k in kernel._KERNELS.values()],
-                  "misses": [sum(k.stats.cache_misses.values()) for k in kernel._KERNELS.values()],
+used = [*kernel._KERNELS.values(), _signal]
+print(json.dumps({"hits": [sum(k.stats.cache_hits.values()) for k in used],
+                  "misses": [sum(k.stats.cache_misses.values()) for k in used],
                   "metrics": {k: v.tolist() for k, v in r.metrics.items()}}))
 """
 
@@ -361,7 +363,7 @@ def test_the_wheel_ships_the_built_in_kernels_compiled(wheel, tmp_path):
                        env=env, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-3000:]
     doc = json.loads(p.stdout)
-    assert doc["hits"] == [1, 1, 1] and doc["misses"] == [0, 0, 0]
+    assert doc["hits"] == [1, 1, 1, 1] and doc["misses"] == [0, 0, 0, 0]
     here = compare(load_scenario("paper-fault-accel"), ["pid", "smc", "ndo-smc"]).metrics
     assert set(doc["metrics"]) == set(here)
     for k, v in here.items():

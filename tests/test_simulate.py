@@ -286,3 +286,53 @@ def test_shipped_cache_files_are_copied_only_when_they_were_compiled_here(tmp_pa
         assert ships_to(tmp_path / "e", None, f"tiny_e{len(files)}")[0] is False
     assert not any((tmp_path / "e").rglob("*.nb*"))
     _bundle._load_manifest.cache_clear()
+
+
+def test_the_precomputed_disturbance_signal_is_the_evaluated_one_to_the_bit():
+    """Rows of ``signal`` against ``evaluate`` at the kernels' times (the sum of the paper's six
+    sines and of band-limited noise)."""
+    from ftcanalysis._jit import njit
+    from ftcanalysis.disturbances import SIGNAL, evaluate, signal, terms
+
+    @njit
+    def at(t, table):
+        d = np.empty(6)
+        evaluate(t, table, d)
+        return d
+
+    for name in ("paper-fault-accel", "noisy-helix"):
+        s = load_scenario(name, ["duration=0.5"])
+        table = terms(s.scaled_disturbances, s.seed)
+        sig = signal(table, s.dt, s.n_steps)
+        assert sig.shape == (s.n_steps + 1, SIGNAL.size)
+        assert np.array_equal(sig[0, :6], at(0.0, table))
+        for k in (0, 1, 7, s.n_steps - 1):
+            t = k * s.dt
+            assert np.array_equal(sig[k + 1, SIGNAL["half_x"]:][:6], at(t + 0.5 * s.dt, table))
+            assert np.array_equal(sig[k + 1, SIGNAL["end_x"]:][:6], at(t + s.dt, table))
+
+
+def test_runs_with_and_without_a_precomputed_signal_give_the_same_bits(monkeypatch):
+    """A batch whose disturbances are read from precomputed signals, one where the budget admits
+    only the first signal (the other runs evaluate them at every step) and one with no signal
+    at all: every trace, metric and end time equal."""
+    import ftcanalysis.simulator as sim
+
+    scenarios = [load_scenario("paper-fault-accel", ["duration=2", f"disturbance_scale={a}"])
+                 for a in (1.0, 1.0, 0.5)] + [load_scenario("noisy-helix", ["duration=2"]),
+                                              load_scenario("paper-nominal", ["duration=2"])]
+    one = (2 + scenarios[0].n_steps + 1) * sim.SIGNAL.size * 8   # the zero rows and a signal
+    results = {}
+    for label, budget in (("all", sim.SIGNAL_BUDGET), ("first", one), ("none", 0)):
+        monkeypatch.setattr(sim, "SIGNAL_BUDGET", budget)
+        results[label] = simulate(scenarios, "ndo-smc", traces=True, trace_every=1)
+    base, stride, signal = sim._signals(scenarios, [
+        sim.terms(s.scaled_disturbances, s.seed) for s in scenarios], budget=one)
+    assert list(stride) == [1, 1, 0, 0, 0] and base[0] == base[1] == 2   # shared by runs 0, 1
+    assert signal.nbytes == one
+    ref = results["none"]
+    for r in results.values():
+        assert np.array_equal(r.traces, ref.traces, equal_nan=True)
+        assert np.array_equal(r.t_end, ref.t_end)
+        for k in METRIC_NAMES:
+            assert np.array_equal(r.metrics[k], ref.metrics[k], equal_nan=True), k
