@@ -9,6 +9,7 @@ layout.
 """
 
 import dataclasses
+import functools
 import types
 import typing
 
@@ -109,25 +110,34 @@ class Layout:
         """
         if self._converters is None:
             raise TypeError("pack needs a layout built with Layout.of")
-        out = np.empty(self.size)
-        values = _values_of(instances)
+        values = []
+        for obj in instances:
+            _leaf_values(obj, values)
         if len(values) != self.size:
             raise ValueError(f"expected values for {self.size} slots, got {len(values)}")
-        for i, (convert, value) in enumerate(zip(self._converters, values)):
-            out[i] = convert(value)
-        return out
+        return np.array([convert(v) for convert, v in zip(self._converters, values)],
+                        dtype=np.float64)
 
 
-def _values_of(instances):
-    return [v for obj in instances for v in _leaf_values(obj)]
+@functools.cache
+def _field_names(tp):
+    """Field names of a dataclass type (None for anything else), looked up once a type: a
+    batch packs the same few types for every run."""
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        return tuple(f.name for f in dataclasses.fields(tp))
+    return None
 
 
-def _leaf_values(obj):
-    if dataclasses.is_dataclass(obj):
-        return [v for f in dataclasses.fields(obj) for v in _leaf_values(getattr(obj, f.name))]
-    if isinstance(obj, tuple):
-        return list(obj)
-    return [obj]
+def _leaf_values(obj, out):
+    """Append the leaf values of ``obj`` (nested dataclasses and tuples flattened) to ``out``."""
+    names = _field_names(type(obj))
+    if names is not None:
+        for name in names:
+            _leaf_values(getattr(obj, name), out)
+    elif isinstance(obj, tuple):
+        out.extend(obj)
+    else:
+        out.append(obj)
 
 
 def _converter(tp, meta):
