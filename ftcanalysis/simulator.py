@@ -226,16 +226,20 @@ class SimResult:
                 f"{'' if self.traces is None else ', with traces'}.</p>")
 
 
-def _pack(scenarios, cls):
-    """Kernel arrays of runs that share the controller class ``cls``."""
+def _pack(scenarios, cls, tables=None, signalled=None):
+    """Kernel arrays of runs that share the controller class ``cls``.
+
+    ``tables``: the runs' disturbance terms (computed when omitted); the runs ``signalled``
+    (a boolean mask) read theirs from a precomputed signal instead and get an empty table.
+    """
     n = len(scenarios)
-    tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
+    if tables is None:
+        tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
     n_terms = max(1, max(len(t) for t in tables))
     table = np.zeros((n, n_terms, N_TERM_FIELDS))
     table[:, :, TERM["start"]] = np.inf   # padding rows never start
-    sig_base, sig_stride, signal = _signals(scenarios, tables)
     for r, t in enumerate(tables):
-        if not sig_stride[r]:               # the precomputed signal replaces the table
+        if signalled is None or not signalled[r]:
             table[r, :len(t)] = t
     return dict(
         x0=np.zeros((n, N_STATES)),
@@ -251,9 +255,6 @@ def _pack(scenarios, cls):
         transient=np.array([s.steady_from for s in scenarios]),
         sp=np.array([s.sensors.pack(s.dt * s.control_every, s.seed) for s in scenarios]),
         wp=np.array([s.wind.pack(s.seed) for s in scenarios]),
-        sig_base=sig_base,
-        sig_stride=sig_stride,
-        signal=signal,
     )
 
 
@@ -442,10 +443,12 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     groups = {}
     for i, comp in enumerate(compositions):
         groups.setdefault(comp, []).append(i)
+    tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
+    sig_base, sig_stride, signal = _signals(scenarios, tables)   # shared by every composition
     calls = []
     for comp, idx in groups.items():
         cls = get_controller(comp.controller)
-        p = _pack([scenarios[i] for i in idx], cls)
+        p = _pack([scenarios[i] for i in idx], cls, [tables[i] for i in idx], sig_stride[idx])
         m = len(idx)
         out_cols = np.array([column[o] for o in (*cls.outputs, *stage_columns(comp))],
                             dtype=np.int64)
@@ -454,8 +457,8 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
                    np.full((m, ROTOR_OUT.size), np.nan)]
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
                    p["n_steps"], p["control_every"], p["transient"], p["sp"], p["wp"],
-                   p["sig_base"], p["sig_stride"]]
-        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols, p["signal"]),
+                   sig_base[idx], sig_stride[idx]]
+        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols, signal),
                       outputs))
     _precompile([(comp, call) for comp, call in zip(groups, calls)])
     _run_calls(calls)
@@ -504,8 +507,7 @@ def closed_loop_step(scenario, controller):
     """
     cls = get_controller(controller)
     p = _pack([scenario], cls)
-    veh, fp, tp, gains = p["veh"][0], p["fp"][0], p["tp"][0], p["p"][0]
-    table = terms(scenario.scaled_disturbances, scenario.seed)   # the kernel's may be a signal
+    veh, fp, tp, gains, table = p["veh"][0], p["fp"][0], p["tp"][0], p["p"][0], p["table"][0]
     dt = float(p["dt"][0]) * int(p["control_every"][0])
     out, ref, d = np.full(cls.outputs.size, np.nan), np.empty(N_REF), np.empty(6)
     u_index = [cls.outputs[f"U{i}"] for i in range(1, 5)]
