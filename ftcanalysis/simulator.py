@@ -267,21 +267,22 @@ def _signals(scenarios, tables, budget=None):
     """The disturbance signals of the runs, one per distinct (terms, time step).
 
     Returns ``(base, stride, signal)``: run ``r`` reads row ``base[r] + 1 + k * stride[r]`` of
-    ``signal`` at step ``k`` (:func:`ftcanalysis.disturbances.signal`). Runs without terms, and
-    runs whose signal would exceed :data:`SIGNAL_BUDGET`, read the two zero rows at the top
-    (stride 0) and keep their table.
+    ``signal`` at step ``k`` (:func:`ftcanalysis.disturbances.signal`). Runs without terms, runs
+    that share their signal with no other run and runs whose signal would exceed
+    :data:`SIGNAL_BUDGET` read the two zero rows at the top (stride 0) and keep their table.
     """
     budget = SIGNAL_BUDGET if budget is None else budget
     n = len(scenarios)
     base, stride = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     keys = [(t.tobytes(), s.dt) if len(t) else None for s, t in zip(scenarios, tables)]
-    steps = {}
+    steps, users = {}, {}
     for key, s in zip(keys, scenarios):
         if key is not None:
             steps[key] = max(steps.get(key, 0), s.n_steps)
+            users[key] = users.get(key, 0) + 1
     blocks, length, index = [np.zeros((2, SIGNAL.size))], 2, {}
     for r, key in enumerate(keys):
-        if key is None:
+        if key is None or users[key] < 2:      # a signal of one run saves nothing
             continue
         if key not in index and (length + steps[key] + 1) * SIGNAL.size * 8 <= budget:
             index[key] = length

@@ -315,21 +315,23 @@ def test_the_precomputed_disturbance_signal_is_the_evaluated_one_to_the_bit():
 def test_runs_with_and_without_a_precomputed_signal_give_the_same_bits(monkeypatch):
     """A batch whose disturbances are read from precomputed signals, one where the budget admits
     only the first signal (the other runs evaluate them at every step) and one with no signal
-    at all: every trace, metric and end time equal."""
+    at all: every trace, metric and end time equal. A signal of one run is not computed."""
     import ftcanalysis.simulator as sim
 
     scenarios = [load_scenario("paper-fault-accel", ["duration=2", f"disturbance_scale={a}"])
-                 for a in (1.0, 1.0, 0.5)] + [load_scenario("noisy-helix", ["duration=2"]),
-                                              load_scenario("paper-nominal", ["duration=2"])]
+                 for a in (1.0, 1.0, 0.5, 0.5)] + [load_scenario("noisy-helix", ["duration=2"]),
+                                                   load_scenario("paper-nominal", ["duration=2"])]
     one = (2 + scenarios[0].n_steps + 1) * sim.SIGNAL.size * 8   # the zero rows and a signal
     results = {}
     for label, budget in (("all", sim.SIGNAL_BUDGET), ("first", one), ("none", 0)):
         monkeypatch.setattr(sim, "SIGNAL_BUDGET", budget)
         results[label] = simulate(scenarios, "ndo-smc", traces=True, trace_every=1)
-    base, stride, signal = sim._signals(scenarios, [
-        sim.terms(s.scaled_disturbances, s.seed) for s in scenarios], budget=one)
-    assert list(stride) == [1, 1, 0, 0, 0] and base[0] == base[1] == 2   # shared by runs 0, 1
+    tables = [sim.terms(s.scaled_disturbances, s.seed) for s in scenarios]
+    base, stride, signal = sim._signals(scenarios, tables, budget=one)
+    assert list(stride) == [1, 1, 0, 0, 0, 0] and base[0] == base[1] == 2   # runs 0, 1 share it
     assert signal.nbytes == one
+    base, stride, signal = sim._signals(scenarios, tables, budget=2**30)
+    assert list(stride) == [1, 1, 1, 1, 0, 0] and base[2] == base[3] > base[0]
     ref = results["none"]
     for r in results.values():
         assert np.array_equal(r.traces, ref.traces, equal_nan=True)
