@@ -445,7 +445,7 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     for i, comp in enumerate(compositions):
         groups.setdefault(comp, []).append(i)
     tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
-    sig_base, sig_stride, signal = _signals(scenarios, tables)   # shared by every composition
+    sig_base, sig_stride, sig_table = _signals(scenarios, tables)   # one for every composition
     calls = []
     for comp, idx in groups.items():
         cls = get_controller(comp.controller)
@@ -459,7 +459,7 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
         per_run = [p["x0"], p["veh"], p["fp"], p["tp"], p["p"], p["table"], p["lim"], p["dt"],
                    p["n_steps"], p["control_every"], p["transient"], p["sp"], p["wp"],
                    sig_base[idx], sig_stride[idx]]
-        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols, signal),
+        calls.append((build_kernel(comp), m, per_run, (trace_every, out_cols, sig_table),
                       outputs))
     _precompile([(comp, call) for comp, call in zip(groups, calls)])
     _run_calls(calls)
