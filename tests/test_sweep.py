@@ -425,7 +425,9 @@ run.run_chunk = _logged
 def test_dask_worker_killed_mid_sweep_recomputes_nothing_stored(tmp_path, reference):
     """A real scheduler and two workers; one is killed (SIGKILL) once rows are in the store.
     The sweep finishes on the other with the reference table, and no chunk whose rows were
-    stored before the kill is computed again (each future is released once written)."""
+    stored before the kill is computed again (each future is released once written). The
+    scheduler holds no task but the chunks (the scenario table scattered once was lost with its
+    last replica's worker and cancelled the sweep, 1 CI run in 2 this session)."""
     pytest.importorskip("distributed")
     dask = shutil.which("dask") or str(Path(sys.executable).parent / "dask")
     if not os.path.exists(dask):
@@ -462,6 +464,11 @@ def test_dask_worker_killed_mid_sweep_recomputes_nothing_stored(tmp_path, refere
         deadline = time.time() + 300
         while time.time() < deadline and _rows(out) < 8:
             time.sleep(0.02)
+        # nothing the chunks need lives on a worker alone: scattered data did (dask's memory
+        # manager keeps one replica), and losing its worker cancelled every chunk left
+        with Client(address, timeout=60) as client:
+            keys = client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.tasks))
+        assert keys and all(str(k).startswith("run_chunk-") for k in keys), keys
         workers[0].send_signal(signal.SIGKILL)
         workers[0].wait()
         db = sqlite3.connect(f"file:{out / 'results.sqlite'}?mode=ro", uri=True)

@@ -375,9 +375,12 @@ def _run_dask(spec, chunks, write, bar, workers, scheduler, plugins):
         if dashboard and client.dashboard_link:
             print(f"ftc sweep: dask dashboard at {client.dashboard_link}", file=sys.stderr,
                   flush=True)
-        base = client.scatter(spec.base, broadcast=True)
+        # The scenario table travels with every chunk (a few kB), not scattered once: dask's
+        # active memory manager drops the extra replicas of scattered data, and losing the
+        # worker that kept the last one cancelled every chunk still to run ("already
+        # forgotten"), so a lost worker ended the sweep instead of costing its chunk.
         pending = as_completed(
-            client.submit(run_chunk, base, spec.axis_keys, chunk, 1, plugins, pure=False)
+            client.submit(run_chunk, spec.base, spec.axis_keys, chunk, 1, plugins, pure=False)
             for chunk in chunks)
         for fut in pending:
             write(fut.result(), bar)
