@@ -13,20 +13,14 @@ import argparse
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+from _trees import IMPORT_TREE, ROOT, checkout
 
-_WORKER = r'''
-import sys
-tree, out, duration = sys.argv[1], sys.argv[2], sys.argv[3]
-sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__.lower()]
-sys.path.insert(0, tree)
+_WORKER = IMPORT_TREE + r'''
+out, duration = sys.argv[2], sys.argv[3]
 import numpy as np
-import ftcanalysis
-assert ftcanalysis.__file__.startswith(tree), ftcanalysis.__file__
 from ftcanalysis.scenarios import builtin_names, load_scenario
 from ftcanalysis.simulator import simulate
 names = ["pid", "smc", "ndo-smc"]
@@ -55,16 +49,9 @@ def main():
     ap.add_argument("--against", default="HEAD", help="git revision to compare with")
     ap.add_argument("--duration", type=float, default=10.0, help="flight duration (s)")
     args = ap.parse_args()
-    work = Path(tempfile.mkdtemp(prefix="ftc-bench-identical-"))
-    old = work / "old"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old),
-                    args.against], check=True)
-    try:
+    with checkout(args.against, "ftc-bench-identical-") as (work, old):
         a = _simulate(ROOT, work / "new.npz", args.duration, str(work / "cache-new"))
         b = _simulate(old, work / "old.npz", args.duration, str(work / "cache-old"))
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
-                       check=False)
     if set(a.files) != set(b.files):
         print(f"the arrays differ in name: {sorted(set(a.files) ^ set(b.files))[:10]}")
         sys.exit(1)

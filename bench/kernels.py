@@ -17,22 +17,16 @@ import os
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from _trees import IMPORT_TREE, ROOT, checkout
+
 #: The last commit of the integer-coded kernel.
 BEFORE_COMPONENTS = "3b6d6ff99cf30bf15128f3345885ec5cae2b6490"
 
-_WORKER = r'''
-import json, sys, time
-tree = sys.argv[1]
-# import the package of ``tree``, not an installed or editable one
-sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__.lower()]
-sys.path.insert(0, tree)
+_WORKER = IMPORT_TREE + r'''
+import json, time
 import numpy as np
 from importlib import import_module
-import ftcanalysis
-assert ftcanalysis.__file__.startswith(tree), ftcanalysis.__file__
 try:
     sim = import_module("ftcanalysis.simulator")
 except ImportError:
@@ -78,12 +72,8 @@ def main():
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--controller", default="ndo-smc")
     args = ap.parse_args()
-    work = Path(tempfile.mkdtemp(prefix="ftc-bench-kernels-"))
-    old = work / "old"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old),
-                    args.against], check=True)
-    trees = {"this tree": ROOT, args.against[:10]: old}
-    try:
+    with checkout(args.against, "ftc-bench-kernels-") as (work, old):
+        trees = {"this tree": ROOT, args.against[:10]: old}
         caches = {label: str(work / f"cache-{k}") for k, label in enumerate(trees)}
         print(f"{args.controller} on paper-fault-accel, dt = 1 ms; best of {args.rounds} "
               "alternating rounds, scenario-steps per second")
@@ -111,9 +101,6 @@ def main():
                     warms.append(_run(tree, "cold", arg, args.controller, cache)["wall"])
                 row[label] = (min(colds), min(warms))
             print(f"{what:<34}" + "".join(f"{c:>17.2f}{w:>7.2f}" for c, w in row.values()))
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
-                       check=False)
 
 
 if __name__ == "__main__":

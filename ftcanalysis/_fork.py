@@ -34,7 +34,6 @@ def die_with_parent(parent):
     """Make this (child) process die with its parent ``parent`` (a pid): ``kill -9`` of a
     command must not leave its workers running (Linux's ``PR_SET_PDEATHSIG``)."""
     import ctypes
-    import signal
     import sys
 
     if sys.platform.startswith("linux"):
