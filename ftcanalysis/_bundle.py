@@ -93,11 +93,11 @@ def install(dispatcher, folder=FOLDER):
 
 def _shipped():
     """The dispatchers :func:`build` compiles: every built-in scenario's kernel under every
-    built-in controller, the plant's batch right-hand side and the disturbance signal."""
+    built-in controller, the plant's batch right-hand side and the time signal."""
     import numpy as np
 
     from .controllers import controller_names
-    from .disturbances import _signal
+    from .timeline import _signal
     from .kernel import build_kernel
     from .model.dynamics import _rhs_batch, rhs
     from .scenarios import builtin_names, load_scenario

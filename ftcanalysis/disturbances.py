@@ -13,13 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import cached_njit, njit
+from ._jit import njit
 from .layout import Layout
 from .model.state import CHANNEL_INDEX, CHANNELS
 from .params import param
 
-__all__ = ["Disturbance", "KINDS", "NOISE_TERMS", "terms", "evaluate", "signal", "SIGNAL",
-           "N_TERM_FIELDS", "TERM"]
+__all__ = ["Disturbance", "KINDS", "NOISE_TERMS", "terms", "evaluate", "N_TERM_FIELDS", "TERM"]
 
 KINDS = ("sine", "cosine", "constant", "step", "noise")
 NOISE_TERMS = 32
@@ -86,53 +85,3 @@ def evaluate(t, table, d):
         if t >= table[k, _T.start]:
             d[int(table[k, _T.channel])] += table[k, _T.amplitude] * np.sin(
                 table[k, _T.omega] * t + table[k, _T.phase])
-
-
-#: A row of a precomputed disturbance signal (:func:`signal`): the accelerations at the middle
-#: of an RK4 step and at its end.
-SIGNAL = Layout([f"{at}_{c}" for at in ("half", "end") for c in CHANNELS])
-_SG = SIGNAL.at
-
-
-@cached_njit()
-def _signal(table, dt, n_steps, out):
-    d = np.empty(6)
-    evaluate(0.0, table, d)
-    for i in range(6):
-        out[0, _SG.half_x + i] = d[i]
-        out[0, _SG.end_x + i] = d[i]
-    for k in range(n_steps):
-        t = k * dt                       # the kernels' expressions, so the same bits
-        evaluate(t + 0.5 * dt, table, d)
-        for i in range(6):
-            out[k + 1, _SG.half_x + i] = d[i]
-        evaluate(t + dt, table, d)
-        for i in range(6):
-            out[k + 1, _SG.end_x + i] = d[i]
-
-
-def signal(table, dt, n_steps):
-    """The disturbances of a run's RK4 steps, computed once for every run that shares them.
-
-    They depend on time only, so a batch of runs with the same terms and time step (a sweep
-    over faults or gains) reads them instead of evaluating every sine at every step; the
-    kernels add a row to what :func:`evaluate` gives for the run's own (then empty) table, which
-    changes no bit (``0.0 + d`` is ``d``, and a sum that starts at ``0.0`` is never ``-0.0``).
-
-    Parameters
-    ----------
-    table : ndarray, shape (n_terms, 5)
-        :func:`terms` of the run.
-    dt : float
-        Integration step (s).
-    n_steps : int
-
-    Returns
-    -------
-    ndarray, shape (n_steps + 1, 12)
-        Row 0: the disturbances at ``t = 0`` (twice); row ``k + 1``: at ``k dt + dt / 2`` and
-        ``k dt + dt`` (:data:`SIGNAL`), evaluated as the kernels evaluate them.
-    """
-    out = np.empty((int(n_steps) + 1, SIGNAL.size))
-    _signal(np.ascontiguousarray(table, dtype=np.float64), float(dt), int(n_steps), out)
-    return out

@@ -41,9 +41,10 @@ from .layout import Layout
 from .metrics import ROTOR_ACCUMULATORS as ROTOR_OUT
 from .scenarios import DivergenceLimits
 from .controllers import get_controller, source_key
-from .disturbances import SIGNAL, evaluate
+from .disturbances import evaluate
 from .model.dynamics import VEHICLE, plant_rhs
 from .sensors import MEASURED
+from .timeline import SIGNAL
 from .wind import WIND_TRACE
 from .model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from .trajectory import N_REF, REFERENCE
@@ -64,7 +65,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "10"
+_TEMPLATE_VERSION = "11"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R, _SG = STATE.at, REFERENCE.at, SIGNAL.at
@@ -96,7 +97,7 @@ def rk4(x, u, t, dt, table, sig, row, veh, k1, k2, k3, k4, xt, d, dw):
     zeros in still air) held.
 
     The disturbances are those of the run's ``table`` plus row ``row`` of a precomputed signal
-    ``sig`` (:func:`ftcanalysis.disturbances.signal`; one of the two is zero). ``k1`` must hold
+    ``sig`` (:func:`ftcanalysis.timeline.signal`; one of the two is zero). ``k1`` must hold
     F(t, x) on entry; on return ``d`` holds the disturbances at ``t + dt`` (the next step's
     ``d(t)``, without ``dw``).
     """
@@ -234,7 +235,10 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
             d[i] += signal[sig_base, i]   # a block's first row: d(0) in both halves
 {rotor_init}{measure_init}{wind_init}        for k in range(n_steps + 1):
             t = k * dt
-            reference(t, tp, ref)
+            for i in range({n_ref}):
+                ref[i] = signal[sig_base + k * sig_stride, {g_ref} + i]
+            for _ in range(1 if sig_stride == 0 else 0):   # no signal: evaluated (a loop of
+                reference(t, tp, ref)                      # one or no pass: see diverged)
             code = diverged(x, ref, lim[{l_tilt}], lim[{l_bound}])
             if code != 0:
                 t_stop = t
@@ -357,8 +361,8 @@ def _source(comp):
                        else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,
         c_t=col["t"], c_state=col[STATE_NAMES[0]], c_ref=col["x_ref"], c_u=col["u1"],
-        c_dext=col["d_ext_x"], r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],
-        l_bound=LIMITS["position_error"])
+        c_dext=col["d_ext_x"], g_ref=SIGNAL["ref_x"], r_x=REFERENCE["x"], s_x=STATE["x"],
+        l_tilt=LIMITS["tilt"], l_bound=LIMITS["position_error"])
 
 
 _KERNELS = {}

@@ -22,7 +22,7 @@ from ._config import ConfigError
 from . import _fork
 from ._output import write_atomic
 from .controllers import get_controller
-from .disturbances import N_TERM_FIELDS, SIGNAL, TERM, evaluate, signal, terms
+from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
 from .faults import apply_fault
 from .kernel import (LIMITS, ROTOR_OUT, STAGE_COLUMNS, STATUS, TRACE_BASE, Composition,
                      build_kernel, stage_columns)
@@ -31,6 +31,7 @@ from .model.dynamics import plant_rhs
 from .model.state import N_STATES
 from .scenarios import Scenario
 from .trajectory import N_REF, reference
+from .timeline import SIGNAL, signal
 
 __all__ = ["simulate", "compare", "SimResult", "STATUS", "TRACE_NAMES", "closed_loop_step",
            "trace_names"]
@@ -258,35 +259,38 @@ def _pack(scenarios, cls, tables=None, signalled=None):
     )
 
 
-#: Most memory (bytes) the precomputed disturbance signals of one batch may take; runs past it
-#: evaluate their disturbances at every step.
+#: Most memory (bytes) the precomputed signals of one batch may take; runs past it evaluate
+#: their disturbances and reference at every step.
 SIGNAL_BUDGET = 256 * 2**20
 
 
 def _signals(scenarios, tables, budget=None):
-    """The disturbance signals of the runs, one per distinct (terms, time step).
+    """The signals of the runs (:func:`ftcanalysis.timeline.signal`), one per distinct
+    (disturbance terms, trajectory, time step).
 
-    Returns ``(base, stride, signal)``: run ``r`` reads row ``base[r] + 1 + k * stride[r]`` of
-    ``signal`` at step ``k`` (:func:`ftcanalysis.disturbances.signal`). Runs without terms, runs
-    that share their signal with no other run and runs whose signal would exceed
-    :data:`SIGNAL_BUDGET` read the two zero rows at the top (stride 0) and keep their table.
+    Returns ``(base, stride, signal)``: at step ``k`` run ``r`` reads its disturbances from row
+    ``base[r] + 1 + k * stride[r]`` of ``signal`` and its reference from row
+    ``base[r] + k * stride[r]``. Runs that share their signal with no other run and runs whose
+    signal would exceed :data:`SIGNAL_BUDGET` read the two zero rows at the top (stride 0),
+    keep their table and evaluate their reference.
     """
     budget = SIGNAL_BUDGET if budget is None else budget
     n = len(scenarios)
     base, stride = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-    keys = [(t.tobytes(), s.dt) if len(t) else None for s, t in zip(scenarios, tables)]
+    keys = [(t.tobytes(), s.trajectory.pack().tobytes(), s.dt)
+            for s, t in zip(scenarios, tables)]
     steps, users = {}, {}
     for key, s in zip(keys, scenarios):
-        if key is not None:
-            steps[key] = max(steps.get(key, 0), s.n_steps)
-            users[key] = users.get(key, 0) + 1
+        steps[key] = max(steps.get(key, 0), s.n_steps)
+        users[key] = users.get(key, 0) + 1
     blocks, length, index = [np.zeros((2, SIGNAL.size))], 2, {}
     for r, key in enumerate(keys):
-        if key is None or users[key] < 2:      # a signal of one run saves nothing
+        if users[key] < 2:      # a signal of one run saves nothing
             continue
         if key not in index and (length + steps[key] + 1) * SIGNAL.size * 8 <= budget:
             index[key] = length
-            blocks.append(signal(tables[r], scenarios[r].dt, steps[key]))
+            blocks.append(signal(tables[r], scenarios[r].trajectory.pack(), scenarios[r].dt,
+                                 steps[key]))
             length += steps[key] + 1
         if key in index:
             base[r], stride[r] = index[key], 1

@@ -329,7 +329,7 @@ from ftcanalysis import kernel
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import compare
 assert ftcanalysis.__file__.startswith(sys.argv[1]), ftcanalysis.__file__
-from ftcanalysis.disturbances import _signal
+from ftcanalysis.timeline import _signal
 r = compare(load_scenario("paper-fault-accel"), ["pid", "smc", "ndo-smc"])
 used = [*kernel._KERNELS.values(), _signal]
 print(json.dumps({"hits": [sum(k.stats.cache_hits.values()) for k in used],

@@ -288,11 +288,13 @@ def test_shipped_cache_files_are_copied_only_when_they_were_compiled_here(tmp_pa
     _bundle._load_manifest.cache_clear()
 
 
-def test_the_precomputed_disturbance_signal_is_the_evaluated_one_to_the_bit():
-    """Rows of ``signal`` against ``evaluate`` at the kernels' times (the sum of the paper's six
-    sines and of band-limited noise)."""
+def test_the_precomputed_signal_is_the_evaluated_one_to_the_bit():
+    """Rows of ``signal`` against ``evaluate`` and ``reference`` at the kernels' times (the sum
+    of the paper's six sines and of band-limited noise; the helix and a hover)."""
     from ftcanalysis._jit import njit
-    from ftcanalysis.disturbances import SIGNAL, evaluate, signal, terms
+    from ftcanalysis.disturbances import evaluate, terms
+    from ftcanalysis.timeline import SIGNAL, signal
+    from ftcanalysis.trajectory import N_REF, reference
 
     @njit
     def at(t, table):
@@ -300,27 +302,37 @@ def test_the_precomputed_disturbance_signal_is_the_evaluated_one_to_the_bit():
         evaluate(t, table, d)
         return d
 
-    for name in ("paper-fault-accel", "noisy-helix"):
+    @njit
+    def ref_at(t, tp):
+        out = np.empty(N_REF)
+        reference(t, tp, out)
+        return out
+
+    for name in ("paper-fault-accel", "noisy-helix", "gusty-hover"):
         s = load_scenario(name, ["duration=0.5"])
-        table = terms(s.scaled_disturbances, s.seed)
-        sig = signal(table, s.dt, s.n_steps)
+        table, tp = terms(s.scaled_disturbances, s.seed), s.trajectory.pack()
+        sig = signal(table, tp, s.dt, s.n_steps)
         assert sig.shape == (s.n_steps + 1, SIGNAL.size)
         assert np.array_equal(sig[0, :6], at(0.0, table))
         for k in (0, 1, 7, s.n_steps - 1):
             t = k * s.dt
             assert np.array_equal(sig[k + 1, SIGNAL["half_x"]:][:6], at(t + 0.5 * s.dt, table))
             assert np.array_equal(sig[k + 1, SIGNAL["end_x"]:][:6], at(t + s.dt, table))
+        for k in (0, 1, 7, s.n_steps):
+            assert np.array_equal(sig[k, SIGNAL["ref_x"]:], ref_at(k * s.dt, tp))
 
 
 def test_runs_with_and_without_a_precomputed_signal_give_the_same_bits(monkeypatch):
-    """A batch whose disturbances are read from precomputed signals, one where the budget admits
-    only the first signal (the other runs evaluate them at every step) and one with no signal
-    at all: every trace, metric and end time equal. A signal of one run is not computed."""
+    """A batch whose disturbances and references are read from precomputed signals, one where
+    the budget admits only the first signal (the other runs evaluate them at every step) and one
+    with no signal at all: every trace, metric and end time equal. A signal of one run is not
+    computed; runs without disturbances that share their trajectory share a signal."""
     import ftcanalysis.simulator as sim
 
     scenarios = [load_scenario("paper-fault-accel", ["duration=2", f"disturbance_scale={a}"])
-                 for a in (1.0, 1.0, 0.5, 0.5)] + [load_scenario("noisy-helix", ["duration=2"]),
-                                                   load_scenario("paper-nominal", ["duration=2"])]
+                 for a in (1.0, 1.0, 0.5, 0.5)] + [load_scenario("noisy-helix", ["duration=2"])]
+    scenarios += [load_scenario("paper-nominal", ["duration=2", f"faults.rho[0]={rho}"])
+                  for rho in (1.0, 0.8)]          # no disturbance: a signal of the reference
     one = (2 + scenarios[0].n_steps + 1) * sim.SIGNAL.size * 8   # the zero rows and a signal
     results = {}
     for label, budget in (("all", sim.SIGNAL_BUDGET), ("first", one), ("none", 0)):
@@ -328,10 +340,11 @@ def test_runs_with_and_without_a_precomputed_signal_give_the_same_bits(monkeypat
         results[label] = simulate(scenarios, "ndo-smc", traces=True, trace_every=1)
     tables = [sim.terms(s.scaled_disturbances, s.seed) for s in scenarios]
     base, stride, signal = sim._signals(scenarios, tables, budget=one)
-    assert list(stride) == [1, 1, 0, 0, 0, 0] and base[0] == base[1] == 2   # runs 0, 1 share it
+    assert list(stride) == [1, 1, 0, 0, 0, 0, 0] and base[0] == base[1] == 2   # runs 0, 1 share it
     assert signal.nbytes == one
     base, stride, signal = sim._signals(scenarios, tables, budget=2**30)
-    assert list(stride) == [1, 1, 1, 1, 0, 0] and base[2] == base[3] > base[0]
+    assert list(stride) == [1, 1, 1, 1, 1, 1, 1] and base[2] == base[3] > base[0]
+    assert base[4] == base[5] == base[6] > base[2]   # noisy-helix: no disturbance, same helix
     ref = results["none"]
     for r in results.values():
         assert np.array_equal(r.traces, ref.traces, equal_nan=True)
