@@ -5,8 +5,10 @@ every step) in this tree and in ``--against`` (checked out with ``git worktree``
 fresh interpreter with its own empty cache, and compares every trace column, metric, status and
 end time with ``numpy.array_equal`` (NaN equal to NaN). A kernel change meant to be exact (a
 reordering of work, a value computed once instead of many times) must print ``0 differ``.
+``--strict-math`` runs this tree with ``FTC_STRICT_MATH=1`` (libm's functions instead of the
+vectorised ones of ``ftcanalysis.fastmath``), for a change that is exact only then.
 
-Usage: ``python bench/identical.py [--against REV] [--duration 10]``
+Usage: ``python bench/identical.py [--against REV] [--duration 10] [--strict-math]``
 """
 
 import argparse
@@ -37,8 +39,9 @@ np.savez(out, **arrays)
 '''
 
 
-def _simulate(tree, out, duration, cache):
-    env = {"FTC_CACHE_DIR": cache, "PATH": "/usr/bin:/bin"}
+def _simulate(tree, out, duration, cache, strict=False):
+    env = {"FTC_CACHE_DIR": cache, "PATH": "/usr/bin:/bin",
+           "FTC_STRICT_MATH": "1" if strict else ""}
     subprocess.run([sys.executable, "-c", _WORKER, str(tree), str(out), str(duration)],
                    env=env, check=True, cwd=tempfile.gettempdir())
     return np.load(out)
@@ -48,9 +51,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--against", default="HEAD", help="git revision to compare with")
     ap.add_argument("--duration", type=float, default=10.0, help="flight duration (s)")
+    ap.add_argument("--strict-math", action="store_true", help="this tree with FTC_STRICT_MATH=1")
     args = ap.parse_args()
     with checkout(args.against, "ftc-bench-identical-") as (work, old):
-        a = _simulate(ROOT, work / "new.npz", args.duration, str(work / "cache-new"))
+        a = _simulate(ROOT, work / "new.npz", args.duration, str(work / "cache-new"),
+                      args.strict_math)
         b = _simulate(old, work / "old.npz", args.duration, str(work / "cache-old"))
     if set(a.files) != set(b.files):
         print(f"the arrays differ in name: {sorted(set(a.files) ^ set(b.files))[:10]}")
@@ -58,7 +63,8 @@ def main():
     differ = [k for k in a.files if not np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind
                                                        == "f")]
     print(f"{len(a.files)} arrays of every built-in scenario x pid, smc, ndo-smc "
-          f"({args.duration:g} s, every step traced) against {args.against}: "
+          f"({args.duration:g} s, every step traced{', strict math' if args.strict_math else ''})"
+          f" against {args.against}: "
           f"{len(differ)} differ")
     for k in differ[:20]:
         x, y = a[k], b[k]

@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from ftcanalysis.controllers import get_controller
 from ftcanalysis.scenarios import BUILTINS, load_scenario
 from ftcanalysis.simulator import closed_loop_step, simulate
 
@@ -88,15 +89,18 @@ def batch_rate(n, duration, repeats, overrides=()):
 def continuous_closed_loop(scenario):
     """``(rhs, X0)`` of the closed loop in continuous time, for the reference integrators."""
     control, plant, cs0 = closed_loop_step(scenario, CONTROLLER)
+    n_state = get_controller(CONTROLLER).state.size   # the work slots that follow are not state
     dt = scenario.dt
     control(0.0, np.zeros(12), cs0)   # initialises the filter and observer states
+    cs = cs0.copy()
 
     def rhs(t, X):
-        x, cs = X[:12], X[12:].copy()
+        x = X[:12]
+        cs[:n_state] = X[12:]
         _, u = control(t, x, cs)
-        return np.concatenate([plant(t, x, u), (cs - X[12:]) / dt])
+        return np.concatenate([plant(t, x, u), (cs[:n_state] - X[12:]) / dt])
 
-    return rhs, np.concatenate([np.zeros(12), cs0])
+    return rhs, np.concatenate([np.zeros(12), cs0[:n_state]])
 
 
 def reference_times(duration):

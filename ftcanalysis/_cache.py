@@ -18,8 +18,11 @@ _PACKAGE = Path(__file__).resolve().parent
 
 @functools.lru_cache(maxsize=None)
 def source_hash():
-    """Hash of every source file of the installed package (16 hex digits)."""
+    """Hash of every source file of the installed package (16 hex digits), and of whether
+    libm's functions replace the vectorised ones (``FTC_STRICT_MATH``, :mod:`.fastmath`)."""
     digest = hashlib.sha256()
+    if os.environ.get("FTC_STRICT_MATH", "") not in ("", "0"):   # ftcanalysis.fastmath.STRICT
+        digest.update(b"strict-math")
     for path in sorted(_PACKAGE.rglob("*.py")):
         digest.update(path.relative_to(_PACKAGE).as_posix().encode())
         digest.update(path.read_bytes())

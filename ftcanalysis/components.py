@@ -11,7 +11,12 @@ scipy's ``solve_ivp`` methods (a numbered list, not an abstract base full of stu
    step receives and ``pack(scenario)`` (default: the scenario's ``Params`` instance packed)
    fills it; override both to hand the step derived numbers (gains computed in Python).
 3. ``state``: a :class:`Layout` of the controller's own state. It is zero at ``t = 0``; a
-   controller that starts otherwise keeps a flag in its state.
+   controller that starts otherwise keeps a flag in its state. Optional ``work``: a
+   :class:`Layout` of scratch slots that ``step`` finds after the state in the same array
+   (``state[cls.state.size + i]``), for loops over arrays that LLVM vectorises (an array
+   allocated in ``step`` costs more than it saves); they are not state (reference solvers do
+   not integrate them, :func:`ftcanalysis.simulator.closed_loop_step`) and hold nothing
+   between calls.
 4. ``outputs``: a :class:`Layout` that contains :data:`REQUIRED_OUTPUTS` (the commanded inputs
    ``U1..U4`` in N and N*m, the attitude references ``roll_cmd, pitch_cmd, yaw_cmd`` in rad that
    the attitude metrics are taken against). Optional names with a meaning for the toolkit:
@@ -93,6 +98,7 @@ class Controller:
     description = ""
     Params = None
     state = Layout(())
+    work = Layout(())
     outputs = None
     step = None
     sources = ()
@@ -140,6 +146,8 @@ def check_controller(cls):
         problems.append(f"{label}.Params must be a frozen dataclass")
     if not isinstance(cls.state, Layout):
         problems.append(f"{label}.state must be a Layout")
+    if not isinstance(cls.work, Layout):
+        problems.append(f"{label}.work must be a Layout")
     if not isinstance(cls.outputs, Layout):
         problems.append(f"{label}.outputs must be a Layout")
     else:

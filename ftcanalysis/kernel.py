@@ -356,7 +356,7 @@ def _source(comp):
                                                r_peak=ROTOR_OUT["peak_1"]),
         rotor_init=_ROTOR_INIT.format(v_tau=VEHICLE["rotors_time_constant"]) if rotors else "",
         controller=comp.controller,
-        n_states=N_STATES, n_cstate=cls.state.size, n_out=o.size, n_ref=N_REF,
+        n_states=N_STATES, n_cstate=cls.state.size + cls.work.size, n_out=o.size, n_ref=N_REF,
         generic_alloc=("    f = np.empty(6)\n" if virtual
                        else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,

@@ -9,17 +9,17 @@ reading 2)::
 with ``sigma = -1`` for the stable form (the toolkit's default) and ``sigma = +1`` for the sign
 printed in the paper, whose linearisation has trace ``+R a2 w2 > 0`` (unstable; DESIGN.md,
 reading 1). Linearised, the stable form gives ``Dhat / D = R a1 w1 / (s^2 + R a2 w2 s + R a1 w1)``.
-The observer runs at the control rate and is discretised with forward Euler.
+The observer runs at the control rate and is discretised with forward Euler (in NDO-SMC's step,
+:mod:`ftcanalysis.controllers.smc`).
 """
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._jit import njit
 from .params import PAPER_ATTITUDE_OBSERVER, ObserverGains, param
 
-__all__ = ["ObserverSpec", "SIGNS", "ndo_update", "sign_coefficient", "reach_time",
+__all__ = ["ObserverSpec", "SIGNS", "sign_coefficient", "reach_time",
            "reachable_range"]
 
 SIGNS = ("stable", "printed")
@@ -38,14 +38,6 @@ class ObserverSpec:
 def sign_coefficient(sign):
     """``sigma`` of the damping term: -1 for ``"stable"``, +1 for ``"printed"``."""
     return -1.0 if sign == "stable" else 1.0
-
-
-@njit(internal=True)
-def ndo_update(x2, xhat2, dhat, f, bu, R, a1, a2, w1, w2, sigma, dt):
-    """One forward-Euler step of the observer; returns ``(xhat2, dhat)`` after ``dt`` (s)."""
-    innovation = x2 - xhat2
-    dhat_rate = R * R * (a1 * np.tanh(w1 / R * innovation) + sigma * a2 * np.tanh(w2 / R * dhat))
-    return xhat2 + dt * (f + bu + dhat), dhat + dt * dhat_rate
 
 
 def reach_time(D, gains):

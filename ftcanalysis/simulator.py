@@ -506,9 +506,11 @@ def closed_loop_step(scenario, controller):
 
     Returns ``(control, plant, cs0)``: ``control(t, x, cs) -> (U, u)`` computes the commands at a
     control instant and advances the controller state ``cs`` (start from a copy of ``cs0``, the
-    zero state of the controller's layout) by the control period; ``plant(t, x, u) -> x'`` is the
-    plant's right-hand side with the scenario's disturbances. Used by tests and benchmarks to
-    integrate the same loop with ``scipy.integrate.solve_ivp`` or python-control.
+    zero state of the controller's layout followed by its work slots, whose values are not
+    state: integrate ``cs[:cls.state.size]`` only) by the control period;
+    ``plant(t, x, u) -> x'`` is the plant's right-hand side with the scenario's disturbances.
+    Used by tests and benchmarks to integrate the same loop with ``scipy.integrate.solve_ivp``
+    or python-control.
     """
     cls = get_controller(controller)
     p = _pack([scenario], cls)
@@ -531,4 +533,4 @@ def closed_loop_step(scenario, controller):
         plant_rhs(np.ascontiguousarray(x, dtype=np.float64), u, d, veh, xdot)
         return xdot
 
-    return control, plant, np.zeros(cls.state.size)
+    return control, plant, np.zeros(cls.state.size + cls.work.size)

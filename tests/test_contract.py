@@ -16,6 +16,7 @@ import ftcanalysis
 from ftcanalysis.cli import main
 from ftcanalysis.components import REQUIRED_OUTPUTS, Controller, Layout, njit, param
 from ftcanalysis.controllers import controller_names, get_controller, register_controller
+from ftcanalysis.fastmath import STRICT
 from ftcanalysis.metrics import nested
 from ftcanalysis.model.state import N_STATES, STATE_NAMES
 from ftcanalysis.scenarios import ConfigError, load_scenario
@@ -160,7 +161,10 @@ def test_every_builtin_scenario_equals_the_reference_results():
     kernel per composition matched to the bit; it was rewritten once, when the command filter
     was made to start at the measured attitude (issue 12), the only intended change of results;
     rotor-loss and rotor-out were added with the rotor chain (issue 11).
-    Tolerance 1e-12 relative.
+    Tolerance 1e-12 relative with libm's functions (``FTC_STRICT_MATH=1``: the kernels that
+    wrote it). With the vectorised ones (:mod:`ftcanalysis.fastmath`) 1e-9, and 1e-6 for
+    step-nominal under NDO-SMC, whose unexcited yaw channel is rounding noise
+    (``tests/test_fastmath.py`` measures both).
     """
     ref = json.loads((Path(__file__).parent / "data" / "compare_reference.json").read_text())
     for scenario, runs in ref["runs"].items():
@@ -169,21 +173,24 @@ def test_every_builtin_scenario_equals_the_reference_results():
             got = result.run_json(i)
             assert got["status"] == want["status"], (scenario, want["controller"])
             assert got["t_end"] == pytest.approx(want["t_end"], rel=1e-12)
-            _assert_close(got["metrics"], want["metrics"], f"{scenario}/{want['controller']}")
+            rel = 1e-12 if STRICT else (
+                1e-6 if (scenario, want["controller"]) == ("step-nominal", "ndo-smc") else 1e-9)
+            _assert_close(got["metrics"], want["metrics"], f"{scenario}/{want['controller']}",
+                          rel)
 
 
-def _assert_close(got, want, where):
+def _assert_close(got, want, where, rel):
     if isinstance(want, dict):
         # metrics added since the reference (the rotor metrics) do not apply to its runs
         assert set(want) <= set(got), where
         for k in set(got) - set(want):
             assert _all_none(got[k]), f"{where}.{k}"
         for k in want:
-            _assert_close(got[k], want[k], f"{where}.{k}")
+            _assert_close(got[k], want[k], f"{where}.{k}", rel)
     elif want is None:
         assert got is None, where
     else:
-        assert got == pytest.approx(want, rel=1e-12, abs=0), where
+        assert got == pytest.approx(want, rel=rel, abs=0), where
 
 
 def _all_none(doc):

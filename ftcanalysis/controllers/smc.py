@@ -24,7 +24,8 @@ from .._jit import njit
 from ..components import Layout, LinearLaw
 from ..model.dynamics import VEHICLE, channel_drag, drift_terms
 from ..model.state import CHANNELS, STATE
-from ..observers import ObserverSpec, ndo_update, reachable_range, sign_coefficient
+from ..fastmath import tanh_inplace
+from ..observers import ObserverSpec, reachable_range, sign_coefficient
 from ..params import SMCAttitudeGains, SMCPositionGains, param
 from ..trajectory import REFERENCE
 from .allocation import allocate
@@ -99,6 +100,10 @@ def _power(x, p):
 _SMC_STATE = FILTER_STATE
 _NDO_STATE = FILTER_STATE + Layout([f"xhat_{c}" for c in CHANNELS]
                                    + [f"Dhat_{c}" for c in CHANNELS])
+#: NDO-SMC's work slots (after its state): the observer's two tanh arguments (then values) and
+#: the drift ``f`` of each channel, so that the twelve tanh are one vectorised loop.
+_NDO_WORK = Layout([f"tanh_innovation_{c}" for c in CHANNELS]
+                   + [f"tanh_estimate_{c}" for c in CHANNELS] + [f"drift_{c}" for c in CHANNELS])
 _SMC_PARAMS = cascade_layout(SMCSpec)
 _NDO_PARAMS = cascade_layout(NDOSMCSpec)
 _SMC_OUTPUTS = CASCADE_OUTPUTS + Layout([f"s_{c}" for c in CHANNELS])
@@ -106,7 +111,7 @@ _NDO_OUTPUTS = _SMC_OUTPUTS + Layout([f"Dhat_{c}" for c in CHANNELS])
 for _short, _long in ((_SMC_STATE, _NDO_STATE), (_SMC_PARAMS, _NDO_PARAMS),
                       (_SMC_OUTPUTS, _NDO_OUTPUTS)):
     assert _long.names[:_short.size] == _short.names
-_Z, _P, _O = _NDO_STATE.at, _NDO_PARAMS.at, _NDO_OUTPUTS.at
+_Z, _P, _O = (_NDO_STATE + _NDO_WORK).at, _NDO_PARAMS.at, _NDO_OUTPUTS.at
 _F = FILTER_STATE.at
 _S, _R, _V = STATE.at, REFERENCE.at, VEHICLE.at
 
@@ -157,13 +162,27 @@ def _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat):
 
 
 @njit(inline="always")
-def _observe(i, f, y, cs, p, out, sigma, dt):
-    """Advance the observer of channel ``i``; its output is the estimate before the step."""
-    out[_O.Dhat_x + i] = cs[_Z.Dhat_x + i]
-    o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
-    cs[_Z.xhat_x + i], cs[_Z.Dhat_x + i] = ndo_update(
-        y[_S.vx + i], cs[_Z.xhat_x + i], cs[_Z.Dhat_x + i], f, out[_O.bU_x + i],
-        p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4], sigma, dt)
+def _observe(y, cs, p, out, f, sigma, dt):
+    """Advance the observers of the six channels by one forward-Euler step of ``dt`` (s):
+    ``xhat' = f + b U + Dhat``, ``Dhat' = R^2 [a1 tanh(w1 / R (v - xhat)) + sigma a2 tanh(w2 / R
+    Dhat)]`` (:mod:`ftcanalysis.observers`); the outputs ``Dhat_*`` are the estimates before the
+    step. The tanh of all channels are computed in one loop (:func:`tanh_inplace`)."""
+    cs[_Z.drift_x], cs[_Z.drift_y], cs[_Z.drift_z] = f[0], f[1], f[2]
+    cs[_Z.drift_roll], cs[_Z.drift_pitch], cs[_Z.drift_yaw] = f[3], f[4], f[5]
+    for i in range(6):
+        o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
+        R, w1, w2 = p[o], p[o + 3], p[o + 4]
+        cs[_Z.tanh_innovation_x + i] = w1 / R * (y[_S.vx + i] - cs[_Z.xhat_x + i])
+        cs[_Z.tanh_estimate_x + i] = w2 / R * cs[_Z.Dhat_x + i]
+    tanh_inplace(cs, _Z.tanh_innovation_x, 12)
+    for i in range(6):
+        o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
+        R, a1, a2 = p[o], p[o + 1], p[o + 2]
+        dhat = cs[_Z.Dhat_x + i]
+        out[_O.Dhat_x + i] = dhat
+        rate = R * R * (a1 * cs[_Z.tanh_innovation_x + i] + sigma * a2 * cs[_Z.tanh_estimate_x + i])
+        cs[_Z.xhat_x + i] = cs[_Z.xhat_x + i] + dt * (cs[_Z.drift_x + i] + out[_O.bU_x + i] + dhat)
+        cs[_Z.Dhat_x + i] = dhat + dt * rate
 
 
 @njit
@@ -184,12 +203,7 @@ def ndo_smc_step(t, y, ref, cs, p, veh, dt, out):
             cs[_Z.Dhat_yaw])
     _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat)
     sigma = -1.0 if p[_P.observer_sign] == 0.0 else 1.0
-    _observe(0, f[0], y, cs, p, out, sigma, dt)
-    _observe(1, f[1], y, cs, p, out, sigma, dt)
-    _observe(2, f[2], y, cs, p, out, sigma, dt)
-    _observe(3, f[3], y, cs, p, out, sigma, dt)
-    _observe(4, f[4], y, cs, p, out, sigma, dt)
-    _observe(5, f[5], y, cs, p, out, sigma, dt)
+    _observe(y, cs, p, out, f, sigma, dt)
 
 
 class SMC(CascadeController):
@@ -244,6 +258,7 @@ class NDOSMC(SMC):
     description = "sliding-mode control with the tanh disturbance observer's estimate compensated"
     Params = NDOSMCSpec
     state = _NDO_STATE
+    work = _NDO_WORK
     outputs = _NDO_OUTPUTS
     step = ndo_smc_step
 

@@ -1,0 +1,89 @@
+"""Elementary functions over short arrays, written so that LLVM vectorises them (layer L0).
+
+numba calls libm for ``np.tanh``, one value at a time (about 7 ns a call in the observer's
+step); a loop over an array of :func:`tanh_inplace` computes four values per instruction with
+AVX2 and is within one ulp of the correctly rounded result (the ``tests/test_fastmath.py``
+reference is mpmath at 40 digits; libm's ``tanh`` is within one ulp too, and differs from this
+one in about a fifth of the last bits).
+
+With the environment variable ``FTC_STRICT_MATH=1`` (read when the package is imported) every
+function here calls libm instead: the kernels then give the bits of libm's functions, and the
+cache folders are other ones (:func:`ftcanalysis._cache.source_hash` includes the setting).
+``tests/test_fastmath.py`` compares the two on every built-in scenario and controller.
+"""
+
+import os
+
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+from ._jit import njit
+
+__all__ = ["STRICT", "tanh_inplace"]
+
+#: Whether libm's functions are used (``FTC_STRICT_MATH`` set to anything but ``""`` or ``"0"``).
+STRICT = os.environ.get("FTC_STRICT_MATH", "") not in ("", "0")
+
+
+@intrinsic
+def _double_from_bits(typingctx, bits):
+    """The float64 whose IEEE 754 bits are the int64 ``bits``."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.float64))
+
+    return types.float64(types.int64), codegen
+
+
+# exp: x = k ln2 + r, |r| <= ln2 / 2 (fdlibm's two-part ln2), exp(r) by its Taylor polynomial to
+# r^13 (truncation below 2e-17 relative), 2^k from its exponent bits.
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e+00
+_ROUND = 6755399441055744.0          # 1.5 * 2^52: adding and subtracting it rounds to an integer
+_E = tuple(1.0 / float(np.prod(np.arange(1, k + 1, dtype=np.float64))) for k in range(14))
+
+# tanh(x) = x + x^3 P(x^2) on |x| < 0.625: a Chebyshev fit (mpmath, 50 digits) of degree 11 in
+# x^2, relative error 1.7e-18 before rounding; highest degree first.
+_T = (6.485163482793113e-06, -3.12011014257974e-05, 9.257116129556769e-05,
+      -0.0002375906496055562, 0.0005896606577757043, -0.0014557754120478055,
+      0.0035921217511549622, -0.008863235103240878, 0.021869488519008305,
+      -0.05396825396789699, 0.13333333333333042, -0.3333333333333333)
+_T_SMALL = 0.625
+_T_ONE = 19.1                         # tanh rounds to 1 above 19.06
+
+
+@njit(inline="always")
+def _exp_0_40(x):
+    """``exp(x)`` for ``0 <= x <= 40``, branch-free."""
+    kf = (x * _INV_LN2 + _ROUND) - _ROUND
+    r = (x - kf * _LN2_HI) - kf * _LN2_LO
+    p = _E[13]
+    for j in range(12, -1, -1):
+        p = p * r + _E[j]
+    return p * _double_from_bits((np.int64(kf) + 1023) << 52)
+
+
+@njit(inline="always")
+def _tanh(x):
+    """``tanh(x)``, branch-free (both branches computed, one selected); NaN stays NaN."""
+    a = min(abs(x), _T_ONE)
+    a = a if a == a else x
+    z = a * a
+    p = _T[0]
+    for j in range(1, 12):
+        p = p * z + _T[j]
+    small = a + a * z * p
+    large = 1.0 - 2.0 / (_exp_0_40(2.0 * a) + 1.0)
+    return np.copysign(small if a < _T_SMALL else large, x)
+
+
+@njit(inline="always")
+def tanh_inplace(a, start, n):
+    """``a[start:start + n] = tanh(a[start:start + n])`` (libm's under ``FTC_STRICT_MATH``)."""
+    if STRICT:
+        for i in range(n):
+            a[start + i] = np.tanh(a[start + i])
+    else:
+        for i in range(n):
+            a[start + i] = _tanh(a[start + i])

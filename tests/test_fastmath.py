@@ -1,0 +1,115 @@
+"""The vectorised elementary functions (ftcanalysis.fastmath) against mpmath, and the kernels
+with them against the kernels with libm's (``FTC_STRICT_MATH=1``, the strict kernels)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import mpmath
+import numpy as np
+import pytest
+
+from ftcanalysis._jit import njit
+from ftcanalysis.controllers import controller_names
+from ftcanalysis.fastmath import STRICT, tanh_inplace
+from ftcanalysis.scenarios import builtin_names, load_scenario
+from ftcanalysis.simulator import simulate
+
+pytestmark = pytest.mark.skipif(STRICT, reason="compares the vectorised functions with libm's")
+
+
+@njit
+def _tanh_array(x):
+    out = x.copy()
+    tanh_inplace(out, 0, out.size)
+    return out
+
+
+def _ulps(got, exact):
+    return np.abs(got - exact) / np.spacing(np.abs(exact))
+
+
+def test_tanh_is_within_one_ulp_of_the_correctly_rounded_value():
+    """Reference: mpmath's tanh at 40 digits, rounded to double; 2,000 random points in each
+    band (log-uniform magnitude, both signs), from subnormal to past the point where tanh
+    rounds to 1, and the band edges of the implementation."""
+    mpmath.mp.dps = 40
+    rng = np.random.default_rng(7)
+    bands = [(1e-310, 1e-8), (1e-8, 1e-3), (1e-3, 0.3), (0.3, 0.7), (0.6, 1.5), (1.5, 5.0),
+             (5.0, 19.5), (19.0, 1e3)]
+    edges = np.array([0.625, np.nextafter(0.625, 0), 19.1, np.nextafter(19.1, 0), 19.06])
+    for lo, hi in bands:
+        x = np.exp(rng.uniform(np.log(lo), np.log(hi), 2000)) * rng.choice([-1.0, 1.0], 2000)
+        x = np.concatenate([x, edges, -edges]) if hi == 19.5 else x
+        exact = np.array([float(mpmath.tanh(mpmath.mpf(float(v)))) for v in x])
+        assert _ulps(_tanh_array(x), exact).max() <= 1.0, (lo, hi)
+
+
+def test_tanh_of_special_values():
+    x = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, -5e-324, 1e308, -1e308])
+    got = _tanh_array(x)
+    assert np.array_equal(got, np.tanh(x), equal_nan=True)
+    assert list(np.signbit(got[:2])) == [False, True]
+
+
+def test_the_tanh_loop_is_vectorised():
+    """LLVM turns the loop into vector instructions (the point of the module)."""
+    _tanh_array(np.zeros(4))
+    ir = _tanh_array.inspect_llvm(_tanh_array.signatures[0])
+    assert " x double>" in ir
+
+
+_STRICT_RUN = """
+import json, sys
+import numpy as np
+from ftcanalysis.fastmath import STRICT
+assert STRICT
+from ftcanalysis.scenarios import load_scenario
+from ftcanalysis.simulator import simulate
+runs = json.loads(sys.argv[1])
+r = simulate([load_scenario(s) for s, _ in runs], [c for _, c in runs], traces=True,
+             trace_every=50)
+np.savez(sys.argv[2], status=np.asarray(r.status, dtype=str), t_end=r.t_end,
+         traces=r.traces, **{f"metric/{k}": v for k, v in r.metrics.items()})
+"""
+
+
+@pytest.mark.slow
+def test_the_kernels_equal_the_strict_kernels_on_every_builtin_scenario_and_controller(
+        tmp_path):
+    """Every built-in scenario (its full duration) under every built-in controller, with the
+    vectorised functions and, in a fresh interpreter with an empty cache, with libm's: the same
+    status and end time (a divergence at the same step); each metric within 1e-9 of its largest
+    magnitude over the runs, and within 1e-9 relative in every run but one; the traces (every
+    50th step) within 1e-9 of their column's largest magnitude in the run.
+
+    The one run: step-nominal under NDO-SMC, whose yaw channel nothing excites, so that its
+    error (1.8e-7 rad RMS) and the total variation of U4 (0.026 N m) are the rounding of the
+    other channels fed back through the sliding law: there the two kernels differ by 5.6e-9 and
+    9.0e-8 relative (1.0e-15 rad and 2.4e-9 N m; measured when this test was written). The
+    traces allow 1e-12 (m, rad, m/s^2, N, ...) besides: the lumped disturbances ``D_*`` of the
+    runs without disturbances are rounding residues of about 1e-14 around zero.
+    """
+    runs = [(s, c) for s in builtin_names() for c in controller_names()]
+    env = {**os.environ, "FTC_STRICT_MATH": "1", "FTC_CACHE_DIR": str(tmp_path / "cache")}
+    subprocess.run([sys.executable, "-c", _STRICT_RUN, json.dumps(runs),
+                    str(tmp_path / "strict.npz")], env=env, check=True, timeout=1200)
+    strict = np.load(tmp_path / "strict.npz")
+    fast = simulate([load_scenario(s) for s, _ in runs], [c for _, c in runs], traces=True,
+                    trace_every=50)
+    assert list(fast.status) == list(strict["status"])
+    assert np.array_equal(fast.t_end, strict["t_end"])
+    assert any(s != "ok" for s in fast.status)        # a divergence is among the compared
+    noise = runs.index(("step-nominal", "ndo-smc"))
+    for k, v in fast.metrics.items():
+        ref = strict[f"metric/{k}"]
+        assert np.array_equal(np.isnan(v), np.isnan(ref)), k
+        assert np.nanmax(np.abs(v - ref)) <= 1e-9 * np.nanmax(np.abs(ref)), k
+        others = np.arange(len(runs)) != noise
+        np.testing.assert_allclose(v[others], ref[others], rtol=1e-9, atol=1e-15,
+                                   equal_nan=True, err_msg=k)
+    assert np.array_equal(np.isnan(fast.traces), np.isnan(strict["traces"]))
+    scale = np.max(np.nan_to_num(np.abs(strict["traces"])), axis=1, keepdims=True)
+    diff = np.nan_to_num(np.abs(fast.traces - strict["traces"]))
+    assert np.all(diff <= 1e-9 * scale + 1e-12)
