@@ -83,18 +83,18 @@ def summarize(spec, rows, columns):
         per[c] = doc
     axes = []
     for key, values in spec.axes:
-        col = columns.index(key)
-        axis_vals = [r[col] for r in rows]
         entry = {"key": key, "values": [v if isinstance(v, (int, float, str)) else str(v)
                                         for v in values], "failure_fraction": {},
                  "median_rmse": {}, "envelope": {}}
+        groups = _groups([(r[columns.index(key)],) for r in rows],
+                         [(v,) for v in entry["values"]])
         for c in spec.controllers:
             frac, med = [], []
-            for v in entry["values"]:
-                m = (ctrl == c) & np.array([a == v for a in axis_vals])
-                frac.append(float(failed[m].mean()) if m.any() else math.nan)
-                ok = m & ~diverged
-                med.append(float(np.median(rmse[ok])) if ok.any() else math.nan)
+            for rows_of_value in groups:
+                m = rows_of_value[ctrl[rows_of_value] == c]
+                frac.append(float(failed[m].mean()) if m.size else math.nan)
+                ok = m[~diverged[m]]
+                med.append(float(np.median(rmse[ok])) if ok.size else math.nan)
             entry["failure_fraction"][c] = frac
             entry["median_rmse"][c] = med
             entry["envelope"][c] = _envelope(entry["values"], frac)
@@ -104,21 +104,43 @@ def summarize(spec, rows, columns):
         (k0, v0), (k1, v1) = spec.axes[0], spec.axes[1]
         c0, c1 = columns.index(k0), columns.index(k1)
         grid = {"keys": [k0, k1], "failure_fraction": {}}
+        groups = _groups([(r[c0], r[c1]) for r in rows], [(a, b) for a in v0 for b in v1])
         for c in spec.controllers:
-            table = []
-            for a in v0:
-                row = []
-                for b in v1:
-                    m = (ctrl == c) & np.array([r[c0] == a and r[c1] == b for r in rows])
-                    row.append(float(failed[m].mean()) if m.any() else math.nan)
-                table.append(row)
-            grid["failure_fraction"][c] = table
+            cells = []
+            for rows_of_cell in groups:
+                m = rows_of_cell[ctrl[rows_of_cell] == c]
+                cells.append(float(failed[m].mean()) if m.size else math.nan)
+            grid["failure_fraction"][c] = [cells[i * len(v1):(i + 1) * len(v1)]
+                                           for i in range(len(v0))]
     units = {"failure_threshold": "m", "controllers": {
         "rmse_mean": "m", "rmse_median": "m", "rmse_cvar95": "m", "rmse_mean_ci95": "m",
         "failure_rate": "fraction of runs", "failure_rate_ci95": "fraction of runs"},
         "axes": {"median_rmse": "m", "failure_fraction": "fraction of runs"}}
     return {"name": spec.name, "failure_threshold": spec.failure_threshold,
             "runs": len(rows), "controllers": per, "axes": axes, "grid": grid, "units": units}
+
+
+def _groups(keys, wanted):
+    """For each of ``wanted``, the indices (ascending) of the ``keys`` equal to it.
+
+    One pass over the rows (a dictionary of the distinct keys) instead of one per wanted value;
+    equal by ``==`` as before (a key that equals no wanted value belongs to no group).
+    """
+    where, odd = {}, []
+    for i, key in enumerate(keys):
+        try:
+            where.setdefault(key, []).append(i)
+        except TypeError:                   # unhashable: compared one by one
+            odd.append(i)
+    groups = []
+    for w in wanted:
+        try:
+            found = list(where.get(w, ()))
+        except TypeError:
+            found = [i for key, rows in where.items() if key == w for i in rows]
+        found += [i for i in odd if keys[i] == w]
+        groups.append(np.asarray(sorted(found), dtype=np.intp))
+    return groups
 
 
 def _envelope(values, fractions):
