@@ -5,8 +5,9 @@ every step) in this tree and in ``--against`` (checked out with ``git worktree``
 fresh interpreter with its own empty cache, and compares every trace column, metric, status and
 end time with ``numpy.array_equal`` (NaN equal to NaN). A kernel change meant to be exact (a
 reordering of work, a value computed once instead of many times) must print ``0 differ``.
-``--strict-math`` runs this tree with ``FTC_STRICT_MATH=1`` (libm's functions instead of the
-vectorised ones of ``ftcanalysis.fastmath``), for a change that is exact only then.
+``--strict-math`` runs both trees with ``FTC_STRICT_MATH=1`` (libm's functions instead of the
+vectorised ones of ``ftcanalysis.fastmath``; a revision from before that module ignores it), for
+a change that is exact only then.
 
 Usage: ``python bench/identical.py [--against REV] [--duration 10] [--strict-math]``
 """
@@ -51,12 +52,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--against", default="HEAD", help="git revision to compare with")
     ap.add_argument("--duration", type=float, default=10.0, help="flight duration (s)")
-    ap.add_argument("--strict-math", action="store_true", help="this tree with FTC_STRICT_MATH=1")
+    ap.add_argument("--strict-math", action="store_true", help="both with FTC_STRICT_MATH=1")
     args = ap.parse_args()
     with checkout(args.against, "ftc-bench-identical-") as (work, old):
         a = _simulate(ROOT, work / "new.npz", args.duration, str(work / "cache-new"),
                       args.strict_math)
-        b = _simulate(old, work / "old.npz", args.duration, str(work / "cache-old"))
+        b = _simulate(old, work / "old.npz", args.duration, str(work / "cache-old"),
+                      args.strict_math)
     if set(a.files) != set(b.files):
         print(f"the arrays differ in name: {sorted(set(a.files) ^ set(b.files))[:10]}")
         sys.exit(1)

@@ -105,7 +105,12 @@ _NDO_STATE = FILTER_STATE + Layout([f"xhat_{c}" for c in CHANNELS]
 _NDO_WORK = Layout([f"tanh_innovation_{c}" for c in CHANNELS]
                    + [f"tanh_estimate_{c}" for c in CHANNELS] + [f"drift_{c}" for c in CHANNELS])
 _SMC_PARAMS = cascade_layout(SMCSpec)
-_NDO_PARAMS = cascade_layout(NDOSMCSpec)
+#: NDO-SMC's gains vector: the cascade's, then the quotients of each observer's gains that its
+#: step would otherwise divide at every control instant (the same bits: Python divides in
+#: float64 as the step does).
+_OBSERVER_QUOTIENTS = ("w1_over_R", "w2_over_R", "R_squared")
+_NDO_PARAMS = cascade_layout(NDOSMCSpec) + Layout(
+    [f"observer_{loop}_{q}" for loop in ("position", "attitude") for q in _OBSERVER_QUOTIENTS])
 _SMC_OUTPUTS = CASCADE_OUTPUTS + Layout([f"s_{c}" for c in CHANNELS])
 _NDO_OUTPUTS = _SMC_OUTPUTS + Layout([f"Dhat_{c}" for c in CHANNELS])
 for _short, _long in ((_SMC_STATE, _NDO_STATE), (_SMC_PARAMS, _NDO_PARAMS),
@@ -170,17 +175,18 @@ def _observe(y, cs, p, out, f, sigma, dt):
     cs[_Z.drift_x], cs[_Z.drift_y], cs[_Z.drift_z] = f[0], f[1], f[2]
     cs[_Z.drift_roll], cs[_Z.drift_pitch], cs[_Z.drift_yaw] = f[3], f[4], f[5]
     for i in range(6):
-        o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
-        R, w1, w2 = p[o], p[o + 3], p[o + 4]
-        cs[_Z.tanh_innovation_x + i] = w1 / R * (y[_S.vx + i] - cs[_Z.xhat_x + i])
-        cs[_Z.tanh_estimate_x + i] = w2 / R * cs[_Z.Dhat_x + i]
+        q = _P.observer_position_w1_over_R if i < 3 else _P.observer_attitude_w1_over_R
+        cs[_Z.tanh_innovation_x + i] = p[q] * (y[_S.vx + i] - cs[_Z.xhat_x + i])
+        cs[_Z.tanh_estimate_x + i] = p[q + 1] * cs[_Z.Dhat_x + i]
     tanh_inplace(cs, _Z.tanh_innovation_x, 12)
     for i in range(6):
         o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
-        R, a1, a2 = p[o], p[o + 1], p[o + 2]
+        q = _P.observer_position_w1_over_R if i < 3 else _P.observer_attitude_w1_over_R
+        a1, a2 = p[o + 1], p[o + 2]
         dhat = cs[_Z.Dhat_x + i]
         out[_O.Dhat_x + i] = dhat
-        rate = R * R * (a1 * cs[_Z.tanh_innovation_x + i] + sigma * a2 * cs[_Z.tanh_estimate_x + i])
+        rate = p[q + 2] * (a1 * cs[_Z.tanh_innovation_x + i]
+                           + sigma * a2 * cs[_Z.tanh_estimate_x + i])
         cs[_Z.xhat_x + i] = cs[_Z.xhat_x + i] + dt * (cs[_Z.drift_x + i] + out[_O.bU_x + i] + dhat)
         cs[_Z.Dhat_x + i] = dhat + dt * rate
 
@@ -261,6 +267,17 @@ class NDOSMC(SMC):
     work = _NDO_WORK
     outputs = _NDO_OUTPUTS
     step = ndo_smc_step
+
+    @classmethod
+    def layout(cls):
+        return _NDO_PARAMS
+
+    @classmethod
+    def pack(cls, scenario):
+        obs = cls.params(scenario).observer
+        quotients = [(g.w1 / g.R, g.w2 / g.R, g.R * g.R) for g in (obs.position, obs.attitude)]
+        gains = cascade_layout(cls.Params).pack(scenario.command_filter, cls.params(scenario))
+        return np.concatenate([gains, np.ravel(quotients)])
 
     @classmethod
     def _observer(cls, scenario, ch):
