@@ -168,21 +168,37 @@ def lanes_arrays(x0, u, d, veh, n_steps, dt):
                       np.empty((12, LANES)))
     ub, db, vb = np.empty((4, LANES)), np.empty((6, LANES)), np.empty((11, LANES))
     for b in range(x0.shape[0] // LANES):
-        rows = slice(b * LANES, (b + 1) * LANES)
-        x[:] = x0[rows].T
-        ub[:] = u[rows].T
-        db[:] = d[rows].T
-        vb[:] = veh[rows].T
+        for j in range(LANES):
+            r = b * LANES + j
+            for i in range(12):
+                x[i, j] = x0[r, i]
+            for i in range(4):
+                ub[i, j] = u[r, i]
+            for i in range(6):
+                db[i, j] = d[r, i]
+            for i in range(11):
+                vb[i, j] = veh[r, i]
         for _ in range(n_steps):
             _rhs_arrays(x, ub, db, vb, k1)
-            xt[:] = x + 0.5 * dt * k1
+            for i in range(12):
+                for j in range(LANES):
+                    xt[i, j] = x[i, j] + 0.5 * dt * k1[i, j]
             _rhs_arrays(xt, ub, db, vb, k2)
-            xt[:] = x + 0.5 * dt * k2
+            for i in range(12):
+                for j in range(LANES):
+                    xt[i, j] = x[i, j] + 0.5 * dt * k2[i, j]
             _rhs_arrays(xt, ub, db, vb, k3)
-            xt[:] = x + dt * k3
+            for i in range(12):
+                for j in range(LANES):
+                    xt[i, j] = x[i, j] + dt * k3[i, j]
             _rhs_arrays(xt, ub, db, vb, k4)
-            x += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        out[rows] = x.T
+            for i in range(12):
+                for j in range(LANES):
+                    x[i, j] += dt / 6.0 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j]
+                                           + k4[i, j])
+        for j in range(LANES):
+            for i in range(12):
+                out[b * LANES + j, i] = x[i, j]
     return out
 
 
