@@ -14,6 +14,9 @@ from pathlib import Path
 __all__ = ["source_hash", "cache_dir", "load_json", "has_json", "store_json", "trim"]
 
 _PACKAGE = Path(__file__).resolve().parent
+#: Whether libm's functions replace the vectorised ones (``FTC_STRICT_MATH`` set to anything but
+#: ``""`` or ``"0"``, read at import; :mod:`ftcanalysis.fastmath`).
+STRICT_MATH = os.environ.get("FTC_STRICT_MATH", "") not in ("", "0")
 
 
 @functools.lru_cache(maxsize=None)
@@ -21,7 +24,7 @@ def source_hash():
     """Hash of every source file of the installed package (16 hex digits), and of whether
     libm's functions replace the vectorised ones (``FTC_STRICT_MATH``, :mod:`.fastmath`)."""
     digest = hashlib.sha256()
-    if os.environ.get("FTC_STRICT_MATH", "") not in ("", "0"):   # ftcanalysis.fastmath.STRICT
+    if STRICT_MATH:
         digest.update(b"strict-math")
     for path in sorted(_PACKAGE.rglob("*.py")):
         digest.update(path.relative_to(_PACKAGE).as_posix().encode())

@@ -12,18 +12,17 @@ cache folders are other ones (:func:`ftcanalysis._cache.source_hash` includes th
 ``tests/test_fastmath.py`` compares the two on every built-in scenario and controller.
 """
 
-import os
-
 import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
+from ._cache import STRICT_MATH
 from ._jit import njit
 
 __all__ = ["STRICT", "tanh_inplace"]
 
 #: Whether libm's functions are used (``FTC_STRICT_MATH`` set to anything but ``""`` or ``"0"``).
-STRICT = os.environ.get("FTC_STRICT_MATH", "") not in ("", "0")
+STRICT = STRICT_MATH
 
 
 @intrinsic

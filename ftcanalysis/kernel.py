@@ -65,7 +65,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "11"
+_TEMPLATE_VERSION = "12"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R, _SG = STATE.at, REFERENCE.at, SIGNAL.at
@@ -232,7 +232,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
         sig_base, sig_stride = sig_base_runs[r], sig_stride_runs[r]
         evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
         for i in range(6):
-            d[i] += signal[sig_base, i]   # a block's first row: d(0) in both halves
+            d[i] += signal[sig_base, {g_half} + i]   # the signal's row 0: d(0)
 {rotor_init}{measure_init}{wind_init}        for k in range(n_steps + 1):
             t = k * dt
             for i in range({n_ref}):
@@ -361,8 +361,9 @@ def _source(comp):
                        else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,
         c_t=col["t"], c_state=col[STATE_NAMES[0]], c_ref=col["x_ref"], c_u=col["u1"],
-        c_dext=col["d_ext_x"], g_ref=SIGNAL["ref_x"], r_x=REFERENCE["x"], s_x=STATE["x"],
-        l_tilt=LIMITS["tilt"], l_bound=LIMITS["position_error"])
+        c_dext=col["d_ext_x"], g_half=SIGNAL["half_x"], g_ref=SIGNAL["ref_x"],
+        r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],
+        l_bound=LIMITS["position_error"])
 
 
 _KERNELS = {}

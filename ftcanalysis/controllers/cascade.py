@@ -51,7 +51,9 @@ class CascadeController(Controller):
 
     @classmethod
     def pack(cls, scenario):
-        return cls.layout().pack(scenario.command_filter, cls.params(scenario))
+        """The command filter's and ``Params``' values (a subclass that extends ``layout()``
+        appends its derived numbers to these)."""
+        return cascade_layout(cls.Params).pack(scenario.command_filter, cls.params(scenario))
 
 
 @njit(inline="always")

@@ -276,8 +276,7 @@ class NDOSMC(SMC):
     def pack(cls, scenario):
         obs = cls.params(scenario).observer
         quotients = [(g.w1 / g.R, g.w2 / g.R, g.R * g.R) for g in (obs.position, obs.attitude)]
-        gains = cascade_layout(cls.Params).pack(scenario.command_filter, cls.params(scenario))
-        return np.concatenate([gains, np.ravel(quotients)])
+        return np.concatenate([super().pack(scenario), np.ravel(quotients)])
 
     @classmethod
     def _observer(cls, scenario, ch):
