@@ -19,7 +19,7 @@ from numba.extending import intrinsic
 from ._cache import STRICT_MATH
 from ._jit import njit
 
-__all__ = ["STRICT", "tanh_inplace"]
+__all__ = ["STRICT", "tanh_inplace", "sincos"]
 
 #: Whether libm's functions are used (``FTC_STRICT_MATH`` set to anything but ``""`` or ``"0"``).
 STRICT = STRICT_MATH
@@ -86,3 +86,43 @@ def tanh_inplace(a, start, n):
     else:
         for i in range(n):
             a[start + i] = _tanh(a[start + i])
+
+
+# sin and cos: x = n pi/2 + y + yy by Cody-Waite reduction in three parts (fdlibm's pio2_1,
+# pio2_2, pio2_2t: exact products for |n| < 2^20), then fdlibm's kernels __kernel_sin and
+# __kernel_cos on |y| <= pi/4 with the tail yy, and the quadrant n mod 4.
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_1, _PIO2_2, _PIO2_2T = (1.57079632673412561417e+00, 6.07710050630396597660e-11,
+                              2.02226624879595063154e-21)
+_SIN = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+        2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_COS = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+        -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
+
+
+@njit(inline="always")
+def sincos(x):
+    """``(sin x, cos x)`` (libm's under ``FTC_STRICT_MATH``), branch-free so that a loop of it
+    over an array vectorises; within one ulp for ``|x| < 2^20 pi / 2`` (``tests/test_fastmath``),
+    NaN for a non-finite ``x``."""
+    if STRICT:
+        return np.sin(x), np.cos(x)
+    n = (x * _INV_PIO2 + _ROUND) - _ROUND
+    t = x - n * _PIO2_1
+    w = n * _PIO2_2
+    r = t - w
+    w = n * _PIO2_2T - ((t - r) - w)
+    y = r - w
+    yy = (r - y) - w
+    z = y * y
+    v = z * y
+    s = y - ((z * (0.5 * yy - v * (_SIN[1] + z * (_SIN[2] + z * (_SIN[3] + z * (
+        _SIN[4] + z * _SIN[5]))))) - yy) - v * _SIN[0])
+    hz = 0.5 * z
+    c1 = 1.0 - hz
+    c = c1 + (((1.0 - c1) - hz) + (z * z * (_COS[0] + z * (_COS[1] + z * (_COS[2] + z * (
+        _COS[3] + z * (_COS[4] + z * _COS[5]))))) - y * yy))
+    q = n - 4.0 * np.floor(n * 0.25)        # n mod 4
+    odd = (q == 1.0) | (q == 3.0)
+    sn, cs = (c if odd else s), (s if odd else c)
+    return (-sn if q >= 2.0 else sn), (-cs if (q == 1.0) | (q == 2.0) else cs)

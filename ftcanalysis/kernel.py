@@ -18,12 +18,19 @@ and the content of every file that defines its components (:meth:`Controller.sou
 inside a folder keyed by the package's own sources; a changed plugin therefore gets a new kernel
 and an unchanged one loads from the cache without compiling.
 
-The pieces every kernel shares are compiled functions here: :func:`diverged` and :func:`rk4`.
+A kernel advances its runs in **lanes**: :data:`~ftcanalysis.model.block.LANES` runs at a time,
+each lane taking the next run when its run ends (diverged or done), so that runs of different
+lengths and divergence times keep every lane busy. At each step the lanes' scalar part (the
+reference, the divergence check, the controller's step, the stages, the metrics, the trace) runs
+one lane after another, and the plant's RK4 step advances all lanes together in one flat array
+(:mod:`ftcanalysis.model.block`), which LLVM vectorises across the lanes. The lanes read their
+rows of the batch through :func:`ftcanalysis._borrow.row` (views that are not reference counted:
+``tests/test_kernel_ir.py``). A run's results do not depend on its lane or its neighbours.
 
-A kernel is a plain loop over its runs, compiled without the GIL; the simulator spreads a batch
-over the cores by calling it from threads on contiguous slices of the runs. This gives the same
-throughput as numba's ``prange`` and saves its parallel-loop compilation (about 1.3 s per
-kernel), which matters now that a report compiles one kernel per controller.
+Every kernel is compiled without the GIL; the simulator spreads a batch over the cores by
+calling it from threads on contiguous slices of the runs. This gives the same throughput as
+numba's ``prange`` and saves its parallel-loop compilation (about 1.3 s per kernel), which
+matters now that a report compiles one kernel per controller. :func:`diverged` is compiled here.
 """
 
 import contextlib
@@ -41,15 +48,15 @@ from .layout import Layout
 from .metrics import ROTOR_ACCUMULATORS as ROTOR_OUT
 from .scenarios import DivergenceLimits
 from .controllers import get_controller, source_key
-from .disturbances import evaluate
-from .model.dynamics import VEHICLE, plant_rhs
+from .model.block import BLOCK
+from .model.dynamics import VEHICLE
 from .sensors import MEASURED
 from .timeline import SIGNAL
 from .wind import WIND_TRACE
 from .model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from .trajectory import N_REF, REFERENCE
 
-__all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "rk4", "STATUS",
+__all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "STATUS",
            "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT",
            "MEASURED_TRACE", "ENVIRONMENTS", "STAGE_COLUMNS", "stage_columns"]
 
@@ -65,7 +72,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "12"
+_TEMPLATE_VERSION = "13"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R, _SG = STATE.at, REFERENCE.at, SIGNAL.at
@@ -91,41 +98,6 @@ def diverged(x, ref, tilt, bound):
     return code
 
 
-@njit(inline="always")
-def rk4(x, u, t, dt, table, sig, row, veh, k1, k2, k3, k4, xt, d, dw):
-    """One RK4 step of the plant with ``u`` and the wind's drag acceleration ``dw`` (x, y, z;
-    zeros in still air) held.
-
-    The disturbances are those of the run's ``table`` plus row ``row`` of a precomputed signal
-    ``sig`` (:func:`ftcanalysis.timeline.signal`; one of the two is zero). ``k1`` must hold
-    F(t, x) on entry; on return ``d`` holds the disturbances at ``t + dt`` (the next step's
-    ``d(t)``, without ``dw``).
-    """
-    for i in range(N_STATES):
-        xt[i] = x[i] + 0.5 * dt * k1[i]
-    evaluate(t + 0.5 * dt, table, d)
-    for i in range(6):
-        d[i] += sig[row, _SG.half_x + i]
-    for i in range(3):
-        d[i] += dw[i]
-    plant_rhs(xt, u, d, veh, k2)
-    for i in range(N_STATES):
-        xt[i] = x[i] + 0.5 * dt * k2[i]
-    plant_rhs(xt, u, d, veh, k3)
-    for i in range(N_STATES):
-        xt[i] = x[i] + dt * k3[i]
-    evaluate(t + dt, table, d)
-    for i in range(6):
-        d[i] += sig[row, _SG.end_x + i]
-    for i in range(3):
-        d[i] += dw[i]
-    plant_rhs(xt, u, d, veh, k4)
-    for i in range(3):
-        d[i] -= dw[i]
-    for i in range(N_STATES):
-        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-
-
 #: Actuator stages: name -> what lies between the commanded and the delivered inputs.
 ACTUATORS = {"virtual": "the virtual-input fault only (no rotors)",
              "rotors": "mixer, rotor limits, rotor faults and motor lag (vehicle.rotors), then "
@@ -142,7 +114,7 @@ _STAGE_VALUES = {
     **{f"T{i + 1}": f"Tr[{i}]" for i in range(4)},
     **{f"T{i + 1}_cmd": f"Tc[{i}]" for i in range(4)},
     **{f"{n}_meas": f"y[{STATE[n]}]" for states in MEASURED.values() for n in states},
-    **{name: f"W[{j}]" for j, name in enumerate(WIND_TRACE)},
+    **{name: f"wnd[{j}]" for j, name in enumerate(WIND_TRACE)},
 }
 STAGE_COLUMNS = tuple(_STAGE_VALUES)
 
@@ -179,14 +151,17 @@ Do not edit: the file's name is the hash of what it was generated from.
 """
 import numpy as np
 
-from ftcanalysis._jit import cached_njit, njit
+from ftcanalysis._borrow import row as row_of
+from ftcanalysis._jit import cached_njit
 from ftcanalysis.controllers import get_controller
 from ftcanalysis.disturbances import evaluate
 from ftcanalysis.faults import apply_fault, rotor_chain
-from ftcanalysis.kernel import diverged, rk4
+from ftcanalysis.kernel import diverged
 from ftcanalysis.wind import start_wind, wind_step
 from ftcanalysis.metrics import accumulate
-from ftcanalysis.sensors import history, measure, start_sensors
+from ftcanalysis.sensors import history_rows, measure, start_sensors
+from ftcanalysis.model.block import (LANES, clear_lane, get_state, hold_inputs, load_vehicle,
+                                     put_disturbance, put_state, rk4_block)
 from ftcanalysis.model.dynamics import drift, plant_rhs
 from ftcanalysis.trajectory import reference
 
@@ -201,129 +176,179 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
               n_steps_runs, control_every_runs, transient_runs, sp_runs, wp_runs, sig_base_runs,
               sig_stride_runs, every, out_cols, signal, acc_runs, trace_runs, status, t_end,
               rows_written, rotor_runs):
-    cs = np.empty(N_CSTATE)
-    out = np.empty(N_OUT)
+    n_runs = x0.shape[0]
+    n_lanes = min(LANES, n_runs)
+    # the plant of LANES runs (ftcanalysis.model.block); per lane, what a run keeps between steps
+    w = np.zeros({n_block} * LANES)
+    lane_run = np.full(LANES, -1, np.int64)     # the run in each lane (-1: idle)
+    lane_k = np.zeros(LANES, np.int64)          # its step
+    lane_rows = np.zeros(LANES, np.int64)       # its trace rows written
+    X, CS, OUT = np.zeros((LANES, N_STATES)), np.zeros((LANES, N_CSTATE)), np.zeros((LANES, N_OUT))
+    U_CMD, U_PREV = np.zeros((LANES, 4)), np.zeros((LANES, 4))   # commanded (held), previous
+    D = np.zeros((LANES, 6))                    # d(t) without the wind
+    DW = np.zeros((LANES, 3))                   # the wind's drag acceleration (zeros in still air)
     ref = np.empty({n_ref})
-    U = np.empty(4)
     u = np.empty(4)
-    u_prev = np.empty(4)
-    d = np.empty(6)
     err = np.empty(6)
-    k1, k2, k3, k4, xt = (np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES),
-                          np.empty(N_STATES), np.empty(N_STATES))
-    Tc, Tr, Ud = np.zeros(4), np.zeros(4), np.zeros(4)
-    y = np.empty(N_STATES)
-    W, dw, wz = np.zeros(3), np.zeros(3), np.zeros(5)
-    sensor_noise, gusts = np.zeros(1, np.uint64), np.zeros(1, np.uint64)   # generators
-{generic_alloc}    for r in range(x0.shape[0]):
-        x = x0[r].copy()
-        veh, fp, tp, p = veh_runs[r], fp_runs[r], tp_runs[r], p_runs[r]
-        table, lim, acc, trace = table_runs[r], lim_runs[r], acc_runs[r], trace_runs[r]
-        dt, n_steps, control_every = dt_runs[r], n_steps_runs[r], control_every_runs[r]
-        transient = transient_runs[r]
-        cs[:] = 0.0
-        out[:] = np.nan
-        u_prev[:] = 0.0
-        tracing = trace.shape[0] > 0
-        rows = 0
-        code = 0
-        t_stop = n_steps * dt
-        dt_control = dt * control_every
-        sig_base, sig_stride = sig_base_runs[r], sig_stride_runs[r]
-        evaluate(0.0, table, d)   # d holds the disturbances at t throughout the loop
-        for i in range(6):
-            d[i] += signal[sig_base, {g_half} + i]   # the signal's row 0: d(0)
-{rotor_init}{measure_init}{wind_init}        for k in range(n_steps + 1):
+    dh = np.empty(6)
+    k1 = np.empty(N_STATES)                     # F(t, x) of a traced step
+{generic_alloc}{stage_alloc}    next_run = 0
+    busy = 1
+    while busy > 0:
+        busy = 0
+        for ln in range(n_lanes):
+            if lane_run[ln] < 0 and next_run < n_runs:
+                r = next_run
+                next_run += 1
+                lane_run[ln], lane_k[ln], lane_rows[ln] = r, 0, 0
+                put_state(w, ln, row_of(x0, r))
+                load_vehicle(w, ln, row_of(veh_runs, r), dt_runs[r])
+                row_of(CS, ln)[:] = 0.0
+                row_of(OUT, ln)[:] = np.nan
+                row_of(U_PREV, ln)[:] = 0.0
+                d = row_of(D, ln)
+                evaluate(0.0, row_of(table_runs, r), d)   # d: the disturbances at t throughout
+                for i in range(6):
+                    d[i] += signal[sig_base_runs[r], {g_half} + i]   # the signal's row 0: d(0)
+{lane_init}            r = lane_run[ln]
+            if r < 0:
+                continue
+            busy += 1
+            x, cs, out = row_of(X, ln), row_of(CS, ln), row_of(OUT, ln)
+            d, dw, U, u_prev = row_of(D, ln), row_of(DW, ln), row_of(U_CMD, ln), row_of(U_PREV, ln)
+{lane_views}            veh, fp = row_of(veh_runs, r), row_of(fp_runs, r)
+            tp, p, table = row_of(tp_runs, r), row_of(p_runs, r), row_of(table_runs, r)
+            lim, acc, trace = row_of(lim_runs, r), row_of(acc_runs, r), row_of(trace_runs, r)
+            dt, n_steps, control_every = dt_runs[r], n_steps_runs[r], control_every_runs[r]
+            sig_base, sig_stride = sig_base_runs[r], sig_stride_runs[r]
+            k, rows = lane_k[ln], lane_rows[ln]
+            tracing = trace.shape[0] > 0
+            get_state(w, ln, x)
             t = k * dt
             for i in range({n_ref}):
                 ref[i] = signal[sig_base + k * sig_stride, {g_ref} + i]
             for _ in range(1 if sig_stride == 0 else 0):   # no signal: evaluated (a loop of
                 reference(t, tp, ref)                      # one or no pass: see diverged)
             code = diverged(x, ref, lim[{l_tilt}], lim[{l_bound}])
-            if code != 0:
-                t_stop = t
-                break
             last = k == n_steps   # the final instant is traced, not counted in the metrics
-            if k % control_every == 0:
-{measure}                control_step(t, y, ref, cs, p, veh, dt_control, out)
-{copy_u}{actuate}            if not last:
+            if code == 0:
+                if k % control_every == 0:
+{measure}                    control_step(t, {y}, ref, cs, p, veh, dt * control_every, out)
+{copy_u}{actuate}                if not last:
+                    for i in range(3):
+                        err[i] = ref[{r_x} + i] - x[{s_x} + i]
+{errors}                    accumulate(acc, t, dt, err, U, u_prev, t >= transient_runs[r], k == 0)
+                    for i in range(4):
+                        u_prev[i] = U[i]
+            if code == 0 and (tracing or not last):
+{wind_pre}                if tracing and k % every == 0 and rows < trace.shape[0]:
+                    plant_rhs(x, u, d, veh, k1)
+                    row = row_of(trace, rows)
+                    row[{c_t}] = t
+                    for i in range(N_STATES):
+                        row[{c_state} + i] = x[i]
+                    for i in range(3):
+                        row[{c_ref} + i] = ref[{r_x} + i]
+                    for i in range(4):
+                        row[{c_u} + i] = u[i]
+                    for j in range(N_OUT):
+                        row[out_cols[j]] = out[j]
+{lumped}                    for i in range(6):
+                        row[{c_dext} + i] = d[i]
+{stage_trace}                    rows += 1
+            if code != 0 or last:
+                status[r], t_end[r], rows_written[r] = code, t if code != 0 else n_steps * dt, rows
+                lane_run[ln] = -1
+                clear_lane(w, ln)
+            else:
+                # the step's held inputs and the disturbances at t, t + dt/2 and t + dt (d then
+                # holds the next step's d(t), without the wind)
+                hold_inputs(w, ln, u, veh)
+                put_disturbance(w, ln, {b_d}, d)
+                row = sig_base + 1 + k * sig_stride
+                evaluate(t + 0.5 * dt, table, dh)
+                for i in range(6):
+                    dh[i] += signal[row, {g_half} + i]
                 for i in range(3):
-                    err[i] = ref[{r_x} + i] - x[{s_x} + i]
-{errors}                accumulate(acc, t, dt, err, U, u_prev, t >= transient, k == 0)
-                for i in range(4):
-                    u_prev[i] = U[i]
-            elif not tracing:
-                break
-{wind_pre}            plant_rhs(x, u, d, veh, k1)
-            if tracing and k % every == 0 and rows < trace.shape[0]:
-                row = trace[rows]
-                row[{c_t}] = t
-                for i in range(N_STATES):
-                    row[{c_state} + i] = x[i]
+                    dh[i] += dw[i]
+                put_disturbance(w, ln, {b_dhalf}, dh)
+                evaluate(t + dt, table, d)
+                for i in range(6):
+                    d[i] += signal[row, {g_end} + i]
                 for i in range(3):
-                    row[{c_ref} + i] = ref[{r_x} + i]
-                for i in range(4):
-                    row[{c_u} + i] = u[i]
-                for j in range(N_OUT):
-                    row[out_cols[j]] = out[j]
-{lumped}                for i in range(6):
-                    row[{c_dext} + i] = d[i]
-{stage_trace}                rows += 1
-            if not last:
-                rk4(x, u, t, dt, table, signal, sig_base + 1 + k * sig_stride, veh, k1, k2, k3,
-                    k4, xt, d, dw)
-        status[r], t_end[r], rows_written[r] = code, t_stop, rows
+                    d[i] += dw[i]
+                put_disturbance(w, ln, {b_dend}, d)
+                for i in range(3):
+                    d[i] -= dw[i]
+                lane_k[ln], lane_rows[ln] = k + 1, rows
+        if busy > 0:
+            rk4_block(w, n_lanes)
 '''
 
 _ACTUATE = {
-    "virtual": "            apply_fault(t, U, fp, u)\n",
-    "rotors": '''            mask = rotor_chain(t, U, veh, fp, beta, k == 0, Tc, Tr, Ud)
-            apply_fault(t, Ud, fp, u)
-            if not last:
-                rot[{r_steps}] += 1.0
-                for i in range(4):
-                    if mask & (1 << i):
-                        rot[{r_sat} + i] += 1.0
-                    if Tr[i] > rot[{r_peak} + i]:
-                        rot[{r_peak} + i] = Tr[i]
+    "virtual": "                apply_fault(t, U, fp, u)\n",
+    "rotors": '''                mask = rotor_chain(t, U, veh, fp, beta[ln], k == 0, Tc, Tr, Ud)
+                apply_fault(t, Ud, fp, u)
+                if not last:
+                    rot[{r_steps}] += 1.0
+                    for i in range(4):
+                        if mask & (1 << i):
+                            rot[{r_sat} + i] += 1.0
+                        if Tr[i] > rot[{r_peak} + i]:
+                            rot[{r_peak} + i] = Tr[i]
 ''',
 }
-_ROTOR_INIT = '''        tau = veh[{v_tau}]
-        beta = 1.0 if tau == 0.0 else -np.expm1(-dt / tau)
-        rot = rotor_runs[r]
-        rot[:] = 0.0
-'''
+_STAGE_ALLOC = {
+    "rotors": "    TC, TR, UD = np.zeros((LANES, 4)), np.zeros((LANES, 4)), np.zeros((LANES, 4))\n"
+              "    beta = np.zeros(LANES)\n",
+    "sensors": '''    Y = np.zeros((LANES, N_STATES))             # what the controller read (held)
+    NOISE = np.zeros((LANES, 1), np.uint64)     # the lanes' generators
+    max_rows = 1
+    for r in range(n_runs):
+        max_rows = max(max_rows, history_rows(row_of(sp_runs, r)))
+    HIST = np.zeros((LANES, max_rows, N_STATES))
+''',
+    "wind": "    WND, WZ = np.zeros((LANES, 3)), np.zeros((LANES, 5))\n"
+            "    GUSTS = np.zeros((LANES, 1), np.uint64)\n",
+}
+_LANE_INIT = {
+    "rotors": '''                tau = veh_runs[r, {v_tau}]
+                beta[ln] = 1.0 if tau == 0.0 else -np.expm1(-dt_runs[r] / tau)
+                row_of(rotor_runs, r)[:] = 0.0
+''',
+    "sensors": '''                start_sensors(row_of(sp_runs, r), row_of(NOISE, ln))
+                row_of(HIST, ln)[:, :] = 0.0
+''',
+    "wind": "                start_wind(row_of(wp_runs, r), row_of(WZ, ln), row_of(GUSTS, ln))\n",
+}
+_LANE_VIEWS = {
+    "rotors": "            Tc, Tr, Ud = row_of(TC, ln), row_of(TR, ln), row_of(UD, ln)\n"
+              "            rot = row_of(rotor_runs, r)\n",
+    "sensors": "            y, sp = row_of(Y, ln), row_of(sp_runs, r)\n"
+               "            sensor_noise = row_of(NOISE, ln)\n"
+               "            hist = row_of(HIST, ln)[:history_rows(sp)]\n",
+    "wind": "            wnd, wz, gusts = row_of(WND, ln), row_of(WZ, ln), row_of(GUSTS, ln)\n"
+            "            wp = row_of(wp_runs, r)\n",
+}
 _MEASURE = {
     "ideal": "",
-    "sensors": "                measure(x, sp, hist, k // control_every, y, sensor_noise)\n",
+    "sensors": "                    measure(x, sp, hist, k // control_every, y, sensor_noise)\n",
 }
-_MEASURE_INIT = {
-    # the true state: bound once a run, not at every control instant (a rebinding in the loop
-    # costs an atomic incref and decref a step)
-    "ideal": "        y = x\n",
-    "sensors": '''        sp = sp_runs[r]
-        start_sensors(sp, sensor_noise)
-        hist = history(sp, N_STATES)
-''',
-}
-_WIND_INIT = '''        wp = wp_runs[r]
-        start_wind(wp, wz, gusts)
+_WIND_PRE = '''                wind_step(wp, wz, dt, k == 0, wnd, gusts)
+                for i in range(3):
+                    dw[i] = veh[{v_k1} + i] / veh[{v_m}] * wnd[i]
+                    d[i] += dw[i]
 '''
-_WIND_PRE = '''            wind_step(wp, wz, dt, k == 0, W, gusts)
-            for i in range(3):
-                dw[i] = veh[{v_k1} + i] / veh[{v_m}] * W[i]
-                d[i] += dw[i]
+_LUMPED_VIRTUAL = '''                    drift(x, veh, f)
+                    for i in range(6):
+                        # true lumped disturbance q'' - f - b U against the law's virtual control
+                        row[{c_d} + i] = k1[{s_vx} + i] - f[i] - out[{o_bu} + i]
 '''
-_LUMPED_VIRTUAL = '''                drift(x, veh, f)
-                for i in range(6):
-                    # true lumped disturbance q'' - f - b U against the law's virtual control
-                    row[{c_d} + i] = k1[{s_vx} + i] - f[i] - out[{o_bu} + i]
-'''
-_LUMPED_GENERIC = '''                # true lumped disturbance: q'' with the applied inputs and the
-                # disturbances minus q'' with the commanded inputs and none
-                plant_rhs(x, U, zero6, veh, kc)
-                for i in range(6):
-                    row[{c_d} + i] = k1[{s_vx} + i] - kc[{s_vx} + i]
+_LUMPED_GENERIC = '''                    # true lumped disturbance: q'' with the applied inputs and
+                    # the disturbances minus q'' with the commanded inputs and none
+                    plant_rhs(x, U, zero6, veh, kc)
+                    for i in range(6):
+                        row[{c_d} + i] = k1[{s_vx} + i] - kc[{s_vx} + i]
 '''
 
 
@@ -335,34 +360,40 @@ def _source(comp):
         o[f"bU_{c}"] == o["bU_x"] + i for i, c in enumerate(CHANNELS))
     lumped = (_LUMPED_VIRTUAL.format(c_d=col["D_x"], o_bu=o["bU_x"], s_vx=STATE["vx"])
               if virtual else _LUMPED_GENERIC.format(c_d=col["D_x"], s_vx=STATE["vx"]))
-    copy_u = "".join(f"                U[{i}] = out[{o[f'U{i + 1}']}]\n" for i in range(4))
-    errors = "".join(f"                err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
+    copy_u = "".join(f"                    U[{i}] = out[{o[f'U{i + 1}']}]\n" for i in range(4))
+    errors = "".join(f"                    err[{3 + j}] = out[{o[f'{a}_cmd']}] - x[{STATE[a]}]\n"
                      for j, a in enumerate(("roll", "pitch", "yaw")))
-    rotors = comp.actuator == "rotors"
-    wind = comp.environment == "wind"
+    stages = [name for name, on in (("rotors", comp.actuator == "rotors"),
+                                     ("sensors", comp.measurement == "sensors"),
+                                     ("wind", comp.environment == "wind")) if on]
     # the stages' columns follow the controller's outputs in out_cols (see the simulator)
-    stage_trace = "".join(f"                row[out_cols[N_OUT + {j}]] = {_STAGE_VALUES[c]}\n"
+    stage_trace = "".join(f"                    row[out_cols[N_OUT + {j}]] = {_STAGE_VALUES[c]}\n"
                           for j, c in enumerate(stage_columns(comp)))
     return _SOURCE.format(
         stage_trace=stage_trace,
-        wind_init=_WIND_INIT if wind else "",
-        wind_pre=(_WIND_PRE.format(v_k1=VEHICLE["K1"], v_m=VEHICLE["mass"]) if wind else ""),
+        stage_alloc="".join(_STAGE_ALLOC[n] for n in stages),
+        lane_init="".join(_LANE_INIT[n] for n in stages).format(
+            v_tau=VEHICLE["rotors_time_constant"]),
+        lane_views="".join(_LANE_VIEWS[n] for n in stages),
+        wind_pre=(_WIND_PRE.format(v_k1=VEHICLE["K1"], v_m=VEHICLE["mass"])
+                  if "wind" in stages else ""),
         measure=_MEASURE[comp.measurement],
-        measure_init=_MEASURE_INIT[comp.measurement],
+        y="y" if comp.measurement == "sensors" else "x",
         label=(f"controller {comp.controller!r}, measurement {comp.measurement!r}, actuator "
-               f"{comp.actuator!r}"),
+               f"{comp.actuator!r}, environment {comp.environment!r}"),
         actuate=_ACTUATE[comp.actuator].format(r_steps=ROTOR_OUT["steps"],
                                                r_sat=ROTOR_OUT["saturated_1"],
                                                r_peak=ROTOR_OUT["peak_1"]),
-        rotor_init=_ROTOR_INIT.format(v_tau=VEHICLE["rotors_time_constant"]) if rotors else "",
         controller=comp.controller,
         n_states=N_STATES, n_cstate=cls.state.size + cls.work.size, n_out=o.size, n_ref=N_REF,
+        n_block=BLOCK.size,
         generic_alloc=("    f = np.empty(6)\n" if virtual
                        else "    kc = np.empty(N_STATES)\n    zero6 = np.zeros(6)\n"),
         copy_u=copy_u, errors=errors, lumped=lumped,
         c_t=col["t"], c_state=col[STATE_NAMES[0]], c_ref=col["x_ref"], c_u=col["u1"],
-        c_dext=col["d_ext_x"], g_half=SIGNAL["half_x"], g_ref=SIGNAL["ref_x"],
-        r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],
+        c_dext=col["d_ext_x"], g_half=SIGNAL["half_x"], g_end=SIGNAL["end_x"],
+        g_ref=SIGNAL["ref_x"], b_d=BLOCK["d_x"], b_dhalf=BLOCK["dhalf_x"],
+        b_dend=BLOCK["dend_x"], r_x=REFERENCE["x"], s_x=STATE["x"], l_tilt=LIMITS["tilt"],
         l_bound=LIMITS["position_error"])
 
 

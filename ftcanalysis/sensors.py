@@ -21,7 +21,7 @@ from .model.state import STATE
 from .noise import STREAMS, normal, seed_generator
 from .params import param
 
-__all__ = ["SensorAxes", "SensorSpec", "SENSORS", "SLOT", "MEASURED", "measure", "history",
+__all__ = ["SensorAxes", "SensorSpec", "SENSORS", "SLOT", "MEASURED", "measure", "history_rows",
            "start_sensors", "sensor_seed", "MAX_DELAY_STEPS"]
 
 #: The states each sensor table measures (in the order of its per-axis values).
@@ -124,6 +124,6 @@ def measure(x, sp, hist, n, y, g):
 
 
 @njit(internal=True)
-def history(sp, n_states):
-    """The delay ring of a run (``rows`` of :data:`SENSORS` past control instants)."""
-    return np.zeros((int(sp[_ROWS]), n_states))
+def history_rows(sp):
+    """Rows of a run's delay ring (``hist`` of :func:`measure`): past control instants kept."""
+    return int(sp[_ROWS])

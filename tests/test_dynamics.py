@@ -5,6 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from ftcanalysis._jit import njit
+from ftcanalysis.model.block import (BLOCK, LANES, get_state, hold_inputs, load_vehicle,
+                                     put_disturbance, put_state, rk4_block)
 from ftcanalysis.model.dynamics import rhs
 from ftcanalysis.model.state import N_STATES, STATE_INDEX
 from ftcanalysis.params import PAPER_VEHICLE, VehicleParams
@@ -56,3 +59,52 @@ def test_hover_is_an_equilibrium():
     x[:, STATE_INDEX["yaw"]] = [0.0, 0.7, -2.0]   # any heading
     u = [PAPER_VEHICLE.mass * PAPER_VEHICLE.g, 0.0, 0.0, 0.0]
     np.testing.assert_allclose(rhs(x, u), 0.0, atol=1e-14)
+
+
+_ROWS, _B = BLOCK.size, BLOCK.at
+
+
+@njit
+def _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, n_steps):
+    """``n_steps`` RK4 steps of ``n_lanes`` lanes of a block, inputs and disturbances held."""
+    w = np.zeros(_ROWS * LANES)
+    for j in range(n_lanes):
+        put_state(w, j, x0[j])
+        load_vehicle(w, j, veh[j], dt[j])
+        hold_inputs(w, j, u[j], veh[j])
+        put_disturbance(w, j, _B.d_x, d0[j])
+        put_disturbance(w, j, _B.dhalf_x, dh[j])
+        put_disturbance(w, j, _B.dend_x, de[j])
+    for _ in range(n_steps):
+        rk4_block(w, n_lanes)
+    out = np.empty((n_lanes, N_STATES))
+    for j in range(n_lanes):
+        get_state(w, j, out[j])
+    return out
+
+
+@pytest.mark.parametrize("n_lanes", [1, 5, 8])
+def test_the_block_rk4_is_the_classical_rk4_of_the_model(n_lanes):
+    """Reference: the textbook RK4 of :func:`rhs` (the paper's equations, libm's sin and cos)
+    with the disturbances of t, t + dt/2 and t + dt, lanes with different vehicles and steps.
+    The block uses ``fastmath.sincos`` (within one ulp of libm's): after 200 steps the states
+    agree within 1e-13 relative. Under ``FTC_STRICT_MATH=1`` the two are the same bits (checked
+    on every built-in scenario by ``bench/identical.py --strict-math``)."""
+    rng = np.random.default_rng(3)
+    x0 = 0.3 * rng.normal(size=(n_lanes, N_STATES))
+    vehicles = [VehicleParams(mass=PAPER_VEHICLE.mass * (1 + 0.1 * j),
+                              Ix=PAPER_VEHICLE.Ix * (1 + 0.05 * j)) for j in range(n_lanes)]
+    veh = np.array([v.pack() for v in vehicles])
+    u = np.column_stack([veh[:, 0] * 9.81 * (1 + 0.02 * rng.normal(size=n_lanes)),
+                         0.01 * rng.normal(size=(n_lanes, 3))])
+    d0, dh, de = (0.2 * rng.normal(size=(n_lanes, 6)) for _ in range(3))
+    dt = 1e-3 * (1 + np.arange(n_lanes))
+    got = _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, 200)
+    x = x0.copy()
+    for _ in range(200):
+        k1 = rhs(x, u, d0, vehicles)
+        k2 = rhs(x + 0.5 * dt[:, None] * k1, u, dh, vehicles)
+        k3 = rhs(x + 0.5 * dt[:, None] * k2, u, dh, vehicles)
+        k4 = rhs(x + dt[:, None] * k3, u, de, vehicles)
+        x = x + dt[:, None] / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    assert np.abs(got - x).max() <= 1e-13 * np.abs(x).max()

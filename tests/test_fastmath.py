@@ -12,7 +12,7 @@ import pytest
 
 from ftcanalysis._jit import njit
 from ftcanalysis.controllers import controller_names
-from ftcanalysis.fastmath import STRICT, tanh_inplace
+from ftcanalysis.fastmath import STRICT, sincos, tanh_inplace
 from ftcanalysis.scenarios import builtin_names, load_scenario
 from ftcanalysis.simulator import simulate
 
@@ -57,6 +57,54 @@ def test_the_tanh_loop_is_vectorised():
     """LLVM turns the loop into vector instructions (the point of the module)."""
     _tanh_array(np.zeros(4))
     ir = _tanh_array.inspect_llvm(_tanh_array.signatures[0])
+    assert " x double>" in ir
+
+
+@njit
+def _sincos_array(x):
+    s, c = np.empty_like(x), np.empty_like(x)
+    for i in range(x.size):
+        s[i], c[i] = sincos(x[i])
+    return s, c
+
+
+def test_sincos_is_within_one_ulp_of_the_correctly_rounded_values():
+    """Reference: mpmath's sin and cos at 40 digits, rounded to double; 2,000 random points in
+    each band (log-uniform magnitude, both signs) from subnormal to 2^20 pi/2 (the reduction's
+    range; a run's angles stay far inside it), the multiples of pi/4 and pi/2 nearest to the
+    quadrant boundaries, and points near the zeros of sin and cos (where the reduction's
+    cancellation is worst; within one ulp of the value there, which is tiny)."""
+    mpmath.mp.dps = 40
+    rng = np.random.default_rng(11)
+    bands = [(1e-310, 1e-8), (1e-8, 0.1), (0.1, 0.8), (0.7, 4.0), (4.0, 100.0),
+             (100.0, 2.0 ** 20 * np.pi / 2)]
+    near = np.array([k * np.pi / 4 for k in range(1, 400)])
+    near = np.concatenate([near, np.nextafter(near, 0), np.nextafter(near, 10 * near)])
+    for lo, hi in bands:
+        x = np.exp(rng.uniform(np.log(lo), np.log(hi), 2000)) * rng.choice([-1.0, 1.0], 2000)
+        if hi == 4.0:
+            x = np.concatenate([x, near[:30], -near[:30]])
+        if hi == 100.0:
+            x = np.concatenate([x, near, -near])
+        s, c = _sincos_array(x)
+        es = np.array([float(mpmath.sin(mpmath.mpf(float(v)))) for v in x])
+        ec = np.array([float(mpmath.cos(mpmath.mpf(float(v)))) for v in x])
+        assert _ulps(s, es).max() <= 1.0, (lo, hi)
+        assert _ulps(c, ec).max() <= 1.0, (lo, hi)
+
+
+def test_sincos_of_special_values():
+    x = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, -5e-324])
+    s, c = _sincos_array(x)
+    with np.errstate(invalid="ignore"):
+        assert np.array_equal(s, np.sin(x), equal_nan=True)
+        assert np.array_equal(c, np.cos(x), equal_nan=True)
+    assert list(np.signbit(s[:2])) == [False, True]
+
+
+def test_the_sincos_loop_is_vectorised():
+    _sincos_array(np.zeros(4))
+    ir = _sincos_array.inspect_llvm(_sincos_array.signatures[0])
     assert " x double>" in ir
 
 

@@ -8,8 +8,8 @@ array). Before this was mended they took 15-20 % of a batch's time (``perf``: ``
 ``NRT_decref`` of ``apply_fault``, ``accumulate`` and ``diverged``).
 
 The test compiles kernels with an empty cache in a fresh interpreter (numba shows no IR of a
-kernel loaded from its cache), finds each one's time loop (the smallest natural loop holding
-every ``cos`` of the plant) and every function called from it, and counts the calls to
+kernel loaded from its cache), finds each one's time loop (the outermost natural loop around
+the call of the controller's step) and every function called from it, and counts the calls to
 ``NRT_incref`` / ``NRT_decref`` in them.
 """
 
@@ -155,9 +155,12 @@ def test_no_reference_counting_in_the_time_loop_of_any_composition(tmp_path):
         kernel = next(n for n in functions if "run_batch" in n and "cpython" not in n
                       and not n.startswith("cfunc"))
         blocks = _blocks(functions[kernel])
-        cosines = {b for b, (text, _) in blocks.items() if "@llvm.cos.f64" in text}
-        assert cosines, label
-        loop = min((body for body in _natural_loops(blocks).values() if cosines <= body),
+        steps = {b for b, (text, _) in blocks.items()
+                 if re.search(r"call [^@\n]*@[^\s(]*step[^\s(]*\(", text)}
+        assert steps, label
+        # the outermost loop around the controller's step: the kernel's loop over the steps
+        # of its lanes, which holds the lanes' step (control, stages) and the block's RK4
+        loop = max((body for body in _natural_loops(blocks).values() if steps <= body),
                    key=len)
         text = "\n".join(blocks[b][0] for b in loop)
         if _refcounts(text):

@@ -1,0 +1,164 @@
+"""The plant's RK4 step for :data:`LANES` runs at a time, laid out so that LLVM vectorises it
+across the runs (layer L1).
+
+A kernel (:mod:`ftcanalysis.kernel`) advances its runs in blocks of :data:`LANES`: the
+controllers and the stages stay scalar code, one run at a time, while the plant integrates the
+whole block in one flat array ``w`` of :data:`BLOCK` rows, each row holding one quantity of
+every lane (``w[BLOCK[name] * LANES + lane]``; one array, so that LLVM proves the rows apart
+without run-time checks). Every quantity of the step that depends only on values held during it
+(the vehicle's quotients, the inputs divided by mass and inertia) is computed once, not at each
+of the four stages.
+
+The arithmetic is :func:`ftcanalysis.model.dynamics.plant_rhs` and the classical RK4, operation
+for operation; only ``sin`` and ``cos`` come from :func:`ftcanalysis.fastmath.sincos` (libm's
+under ``FTC_STRICT_MATH``, which therefore gives the bits of the kernels that ran one run at a
+time, before the blocks: ``bench/identical.py --strict-math``).
+"""
+
+from .._jit import njit
+from ..fastmath import sincos
+from ..layout import Layout
+from .dynamics import VEHICLE
+from .state import CHANNELS, N_STATES, STATE_NAMES
+
+__all__ = ["LANES", "BLOCK", "load_vehicle", "hold_inputs", "put_state", "get_state",
+           "put_disturbance", "clear_lane", "rk4_block"]
+
+#: Runs a block advances together (8 float64: one AVX-512 or two AVX2 registers a row).
+LANES = 8
+_STAGES = ("x", "xt", "k1", "k2", "k3", "k4")
+#: Rows of a block: the state, the stage state and the four slopes (``<row>_<state>``), the
+#: held inputs divided by mass or inertia, the disturbances of the three RK4 times (``d_`` at
+#: t, ``dhalf_`` at t + dt/2, ``dend_`` at t + dt), the vehicle's quotients, the time step.
+BLOCK = Layout([f"{s}_{n}" for s in _STAGES for n in STATE_NAMES]
+               + ["accel", "torque_roll", "torque_pitch", "torque_yaw"]
+               + [f"{p}_{c}" for p in ("d", "dhalf", "dend") for c in CHANNELS]
+               + ["drag_vx", "drag_vy", "drag_vz", "g", "gyro_roll", "damp_roll", "gyro_pitch",
+                  "damp_pitch", "gyro_yaw", "damp_yaw", "dt"]
+               + [f"{f}_{a}" for f in ("sin", "cos") for a in ("roll", "pitch", "yaw")])
+_B, _V = BLOCK.at, VEHICLE.at
+_N_ROWS = BLOCK.size
+_L = LANES
+
+
+@njit(inline="always")
+def load_vehicle(w, j, veh, dt):
+    """Lane ``j``'s vehicle (``VehicleParams.pack()``) and time step (s)."""
+    m, ix, iy, iz = veh[_V.mass], veh[_V.Ix], veh[_V.Iy], veh[_V.Iz]
+    w[_B.drag_vx * _L + j] = -veh[_V.K1] / m
+    w[_B.drag_vy * _L + j] = -veh[_V.K2] / m
+    w[_B.drag_vz * _L + j] = -veh[_V.K3] / m
+    w[_B.g * _L + j] = veh[_V.g]
+    w[_B.gyro_roll * _L + j] = (iy - iz) / ix
+    w[_B.damp_roll * _L + j] = veh[_V.K4] / ix
+    w[_B.gyro_pitch * _L + j] = (iz - ix) / iy
+    w[_B.damp_pitch * _L + j] = veh[_V.K5] / iy
+    w[_B.gyro_yaw * _L + j] = (ix - iy) / iz
+    w[_B.damp_yaw * _L + j] = veh[_V.K6] / iz
+    w[_B.dt * _L + j] = dt
+
+
+@njit(inline="always")
+def hold_inputs(w, j, u, veh):
+    """Lane ``j``'s applied inputs ``u`` (N, N*m) for the step."""
+    w[_B.accel * _L + j] = u[0] / veh[_V.mass]
+    w[_B.torque_roll * _L + j] = u[1] / veh[_V.Ix]
+    w[_B.torque_pitch * _L + j] = u[2] / veh[_V.Iy]
+    w[_B.torque_yaw * _L + j] = u[3] / veh[_V.Iz]
+
+
+@njit(inline="always")
+def put_state(w, j, x):
+    """Lane ``j``'s state from ``x`` (shape (12,))."""
+    for i in range(N_STATES):
+        w[(_B.x_x + i) * _L + j] = x[i]
+
+
+@njit(inline="always")
+def get_state(w, j, x):
+    """Lane ``j``'s state into ``x``."""
+    for i in range(N_STATES):
+        x[i] = w[(_B.x_x + i) * _L + j]
+
+
+@njit(inline="always")
+def put_disturbance(w, j, row, d):
+    """Lane ``j``'s disturbances ``d`` (shape (6,)) into the rows from ``row`` (``d_x``,
+    ``dhalf_x`` or ``dend_x``)."""
+    for i in range(6):
+        w[(row + i) * _L + j] = d[i]
+
+
+@njit(internal=True)
+def _sincos(w):
+    """The ``sin_`` and ``cos_`` rows of the stage state's angles (every lane; one compiled loop
+    for the four stages: the polynomials inlined four times took seconds to compile)."""
+    for i in range(3 * _L):     # the three angles' rows are adjacent
+        w[_B.sin_roll * _L + i], w[_B.cos_roll * _L + i] = sincos(w[_B.xt_roll * _L + i])
+
+
+@njit(inline="always")
+def _rhs(w, n, dst, dist):
+    """Slopes of lanes ``0..n-1`` at the stage state (``xt_`` rows) into the rows from ``dst``,
+    with the disturbances of the rows from ``dist`` (the arithmetic of ``plant_rhs``)."""
+    _sincos(w)
+    for j in range(n):
+        sph, cph = w[_B.sin_roll * _L + j], w[_B.cos_roll * _L + j]
+        sth, cth = w[_B.sin_pitch * _L + j], w[_B.cos_pitch * _L + j]
+        sps, cps = w[_B.sin_yaw * _L + j], w[_B.cos_yaw * _L + j]
+        p, q = w[_B.xt_roll_rate * _L + j], w[_B.xt_pitch_rate * _L + j]
+        r = w[_B.xt_yaw_rate * _L + j]
+        a = w[_B.accel * _L + j]
+        w[(dst + 6) * _L + j] = (w[_B.drag_vx * _L + j] * w[_B.xt_vx * _L + j]
+                                 + (a * (cph * sth * cps + sph * sps) + w[dist * _L + j]))
+        w[(dst + 7) * _L + j] = (w[_B.drag_vy * _L + j] * w[_B.xt_vy * _L + j]
+                                 + (a * (cph * sth * sps - sph * cps) + w[(dist + 1) * _L + j]))
+        w[(dst + 8) * _L + j] = ((w[_B.drag_vz * _L + j] * w[_B.xt_vz * _L + j]
+                                  - w[_B.g * _L + j])
+                                 + (a * cph * cth + w[(dist + 2) * _L + j]))
+        w[(dst + 9) * _L + j] = ((w[_B.gyro_roll * _L + j] * q * r - w[_B.damp_roll * _L + j] * p)
+                                 + (w[_B.torque_roll * _L + j] + w[(dist + 3) * _L + j]))
+        w[(dst + 10) * _L + j] = ((w[_B.gyro_pitch * _L + j] * p * r
+                                   - w[_B.damp_pitch * _L + j] * q)
+                                  + (w[_B.torque_pitch * _L + j] + w[(dist + 4) * _L + j]))
+        w[(dst + 11) * _L + j] = ((w[_B.gyro_yaw * _L + j] * p * q - w[_B.damp_yaw * _L + j] * r)
+                                  + (w[_B.torque_yaw * _L + j] + w[(dist + 5) * _L + j]))
+        for i in range(6):
+            w[(dst + i) * _L + j] = w[(_B.xt_vx + i) * _L + j]
+
+
+@njit(inline="always")
+def _stage(w, n, weight, k):
+    """``xt = x + weight * dt * k`` for lanes ``0..n-1``."""
+    for i in range(N_STATES):
+        for j in range(n):
+            w[(_B.xt_x + i) * _L + j] = (w[(_B.x_x + i) * _L + j]
+                                         + weight * w[_B.dt * _L + j] * w[(k + i) * _L + j])
+
+
+@njit(inline="always")
+def rk4_block(w, n):
+    """One RK4 step of lanes ``0..n-1`` (a batch of fewer runs than :data:`LANES` computes no
+    more lanes than it has runs): the state rows advance by ``dt`` with the held inputs and the
+    disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x) after."""
+    for i in range(N_STATES * _L):
+        w[_B.xt_x * _L + i] = w[_B.x_x * _L + i]
+    _rhs(w, n, _B.k1_x, _B.d_x)
+    _stage(w, n, 0.5, _B.k1_x)
+    _rhs(w, n, _B.k2_x, _B.dhalf_x)
+    _stage(w, n, 0.5, _B.k2_x)
+    _rhs(w, n, _B.k3_x, _B.dhalf_x)
+    _stage(w, n, 1.0, _B.k3_x)
+    _rhs(w, n, _B.k4_x, _B.dend_x)
+    for i in range(N_STATES):
+        for j in range(n):
+            w[(_B.x_x + i) * _L + j] += w[_B.dt * _L + j] / 6.0 * (
+                w[(_B.k1_x + i) * _L + j] + 2.0 * w[(_B.k2_x + i) * _L + j]
+                + 2.0 * w[(_B.k3_x + i) * _L + j] + w[(_B.k4_x + i) * _L + j])
+
+
+@njit(inline="always")
+def clear_lane(w, j):
+    """Zero every row of lane ``j`` (an idle lane: its steps compute zeros, never overflow)."""
+    for i in range(_N_ROWS):
+        w[i * _L + j] = 0.0
