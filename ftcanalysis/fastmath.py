@@ -34,33 +34,35 @@ def _double_from_bits(typingctx, bits):
     return types.float64(types.int64), codegen
 
 
-# exp: x = k ln2 + r, |r| <= ln2 / 2 (fdlibm's two-part ln2), exp(r) by its Taylor polynomial to
-# r^13 (truncation below 2e-17 relative), 2^k from its exponent bits.
+# exp(y) for 0 <= y <= 40 as fdlibm's __ieee754_exp computes it without its branches:
+# y = k ln2 + hi - lo (two-part ln2), exp(r) = 1 - ((lo - r c / (2 - c)) - hi) with
+# c = r - t R(t), t = r^2 (fdlibm's degree-5 Remez polynomial), 2^k from its exponent bits.
 _LN2_HI = 6.93147180369123816490e-01
 _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e+00
 _ROUND = 6755399441055744.0          # 1.5 * 2^52: adding and subtracting it rounds to an integer
-_E = tuple(1.0 / float(np.prod(np.arange(1, k + 1, dtype=np.float64))) for k in range(14))
+_EXP_R = (1.66666666666666019037e-01, -2.77777777770155933842e-03, 6.61375632143793436117e-05,
+          -1.65339022054652515390e-06, 4.13813679705723846039e-08)
 
-# tanh(x) = x + x^3 P(x^2) on |x| < 0.625: a Chebyshev fit (mpmath, 50 digits) of degree 11 in
-# x^2, relative error 1.7e-18 before rounding; highest degree first.
-_T = (6.485163482793113e-06, -3.12011014257974e-05, 9.257116129556769e-05,
-      -0.0002375906496055562, 0.0005896606577757043, -0.0014557754120478055,
-      0.0035921217511549622, -0.008863235103240878, 0.021869488519008305,
-      -0.05396825396789699, 0.13333333333333042, -0.3333333333333333)
+# tanh(x) = x + x^3 P(x^2) / Q(x^2) on |x| < 0.625 (Cephes' tanh.c); above,
+# 1 - 2 / (exp(2|x|) + 1); tanh rounds to 1 above 19.06.
+_TANH_P = (-9.64399179425052238628e-1, -9.92877231001918586564e1, -1.61468768441708447952e3)
+_TANH_Q = (1.12811678491632931402e2, 2.23548839060100448583e3, 4.84406305325125486048e3)
 _T_SMALL = 0.625
-_T_ONE = 19.1                         # tanh rounds to 1 above 19.06
+_T_ONE = 19.1
 
 
 @njit(inline="always")
-def _exp_0_40(x):
-    """``exp(x)`` for ``0 <= x <= 40``, branch-free."""
-    kf = (x * _INV_LN2 + _ROUND) - _ROUND
-    r = (x - kf * _LN2_HI) - kf * _LN2_LO
-    p = _E[13]
-    for j in range(12, -1, -1):
-        p = p * r + _E[j]
-    return p * _double_from_bits((np.int64(kf) + 1023) << 52)
+def _exp_0_40(y):
+    """``exp(y)`` for ``0 <= y <= 40``, branch-free."""
+    kf = (y * _INV_LN2 + _ROUND) - _ROUND
+    hi = y - kf * _LN2_HI
+    lo = kf * _LN2_LO
+    r = hi - lo
+    t = r * r
+    c = r - t * (_EXP_R[0] + t * (_EXP_R[1] + t * (_EXP_R[2] + t * (_EXP_R[3] + t * _EXP_R[4]))))
+    return ((1.0 - ((lo - (r * c) / (2.0 - c)) - hi))
+            * _double_from_bits((np.int64(kf) + 1023) << 52))
 
 
 @njit(inline="always")
@@ -69,10 +71,8 @@ def _tanh(x):
     a = min(abs(x), _T_ONE)
     a = a if a == a else x
     z = a * a
-    p = _T[0]
-    for j in range(1, 12):
-        p = p * z + _T[j]
-    small = a + a * z * p
+    small = a + a * z * (((_TANH_P[0] * z + _TANH_P[1]) * z + _TANH_P[2])
+                         / (((z + _TANH_Q[0]) * z + _TANH_Q[1]) * z + _TANH_Q[2]))
     large = 1.0 - 2.0 / (_exp_0_40(2.0 * a) + 1.0)
     return np.copysign(small if a < _T_SMALL else large, x)
 

@@ -179,7 +179,9 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
     n_runs = x0.shape[0]
     n_lanes = min(LANES, n_runs)
     # the plant of LANES runs (ftcanalysis.model.block); per lane, what a run keeps between steps
-    w = np.zeros({n_block} * LANES)
+    w = np.empty({n_block} * LANES)
+    for ln in range(LANES):
+        clear_lane(w, ln)
     lane_run = np.full(LANES, -1, np.int64)     # the run in each lane (-1: idle)
     lane_k = np.zeros(LANES, np.int64)          # its step
     lane_rows = np.zeros(LANES, np.int64)       # its trace rows written
@@ -263,7 +265,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
             else:
                 # the step's held inputs and the disturbances at t, t + dt/2 and t + dt (d then
                 # holds the next step's d(t), without the wind)
-                hold_inputs(w, ln, u, veh)
+                hold_inputs(w, ln, u)
                 put_disturbance(w, ln, {b_d}, d)
                 row = sig_base + 1 + k * sig_stride
                 evaluate(t + 0.5 * dt, table, dh)

@@ -71,7 +71,7 @@ def _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, n_steps):
     for j in range(n_lanes):
         put_state(w, j, x0[j])
         load_vehicle(w, j, veh[j], dt[j])
-        hold_inputs(w, j, u[j], veh[j])
+        hold_inputs(w, j, u[j])
         put_disturbance(w, j, _B.d_x, d0[j])
         put_disturbance(w, j, _B.dhalf_x, dh[j])
         put_disturbance(w, j, _B.dend_x, de[j])

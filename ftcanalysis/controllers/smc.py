@@ -22,7 +22,7 @@ import numpy as np
 
 from .._jit import njit
 from ..components import Layout, LinearLaw
-from ..model.dynamics import VEHICLE, channel_drag, drift_terms
+from ..model.dynamics import VEHICLE, channel_drag
 from ..model.state import CHANNELS, STATE
 from ..fastmath import tanh_inplace
 from ..observers import ObserverSpec, reachable_range, sign_coefficient
@@ -82,17 +82,19 @@ def attitude_law(e, edot, acc_ref, f, dhat, c, k1, k2, alpha, beta, kind, bounda
     s = edot + c * e
     sw = switch(s, kind, boundary)
     mag = abs(s)
-    reach = k1 * _power(mag, alpha) + k2 * _power(mag, beta)
+    root = np.sqrt(mag)          # once for both powers
+    reach = k1 * _power(mag, alpha, root) + k2 * _power(mag, beta, root)
     return acc_ref - f - dhat + c * edot + reach * sw, s
 
 
-@njit(internal=True)
-def _power(x, p):
-    """``x ** p`` for ``x >= 0``, with the paper's exponents 1.5 and 0.5 through ``sqrt``."""
+@njit(inline="always")
+def _power(x, p, root):
+    """``x ** p`` for ``x >= 0``, with the paper's exponents 1.5 and 0.5 through ``root``, the
+    square root of ``x``."""
     if p == 0.5:
-        return np.sqrt(x)
+        return root
     if p == 1.5:
-        return x * np.sqrt(x)
+        return x * root
     return x ** p
 
 
@@ -104,18 +106,33 @@ _NDO_STATE = FILTER_STATE + Layout([f"xhat_{c}" for c in CHANNELS]
 #: the drift ``f`` of each channel, so that the twelve tanh are one vectorised loop.
 _NDO_WORK = Layout([f"tanh_innovation_{c}" for c in CHANNELS]
                    + [f"tanh_estimate_{c}" for c in CHANNELS] + [f"drift_{c}" for c in CHANNELS])
-_SMC_PARAMS = cascade_layout(SMCSpec)
-#: NDO-SMC's gains vector: the cascade's, then the quotients of each observer's gains that its
-#: step would otherwise divide at every control instant (the same bits: Python divides in
-#: float64 as the step does).
+#: The quotients of the vehicle's parameters in the drift ``f`` of each channel
+#: (:func:`ftcanalysis.model.dynamics.drift_terms`), packed after the cascade's gains so that
+#: the step does not divide them at every control instant (the same bits: Python divides in
+#: float64 as the step did).
+_DRIFT = Layout(["drift_drag_x", "drift_drag_y", "drift_drag_z", "drift_gyro_roll",
+                 "drift_damp_roll", "drift_gyro_pitch", "drift_damp_pitch", "drift_gyro_yaw",
+                 "drift_damp_yaw"])
+_SMC_PARAMS = cascade_layout(SMCSpec) + _DRIFT
+#: NDO-SMC's gains vector: the cascade's, the drift's quotients, then the quotients of each
+#: observer's gains that its step would otherwise divide at every control instant.
 _OBSERVER_QUOTIENTS = ("w1_over_R", "w2_over_R", "R_squared")
-_NDO_PARAMS = cascade_layout(NDOSMCSpec) + Layout(
+_NDO_PARAMS = cascade_layout(NDOSMCSpec) + _DRIFT + Layout(
     [f"observer_{loop}_{q}" for loop in ("position", "attitude") for q in _OBSERVER_QUOTIENTS])
 _SMC_OUTPUTS = CASCADE_OUTPUTS + Layout([f"s_{c}" for c in CHANNELS])
 _NDO_OUTPUTS = _SMC_OUTPUTS + Layout([f"Dhat_{c}" for c in CHANNELS])
-for _short, _long in ((_SMC_STATE, _NDO_STATE), (_SMC_PARAMS, _NDO_PARAMS),
+for _short, _long in ((_SMC_STATE, _NDO_STATE), (cascade_layout(SMCSpec), _NDO_PARAMS),
                       (_SMC_OUTPUTS, _NDO_OUTPUTS)):
     assert _long.names[:_short.size] == _short.names
+# where each step finds the drift's quotients (after gains of different lengths)
+_SMC_DRIFT, _NDO_DRIFT = _SMC_PARAMS["drift_drag_x"], _NDO_PARAMS["drift_drag_x"]
+
+
+def _drift_quotients(vehicle):
+    """The values of :data:`_DRIFT` (``drift_terms``' divisions, in its order of operations)."""
+    v, m = vehicle, vehicle.mass
+    return np.array([-v.K1 / m, -v.K2 / m, -v.K3 / m, (v.Iy - v.Iz) / v.Ix, v.K4 / v.Ix,
+                     (v.Iz - v.Ix) / v.Iy, v.K5 / v.Iy, (v.Ix - v.Iy) / v.Iz, v.K6 / v.Iz])
 _Z, _P, _O = (_NDO_STATE + _NDO_WORK).at, _NDO_PARAMS.at, _NDO_OUTPUTS.at
 _F = FILTER_STATE.at
 _S, _R, _V = STATE.at, REFERENCE.at, VEHICLE.at
@@ -167,6 +184,17 @@ def _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat):
 
 
 @njit(inline="always")
+def _drift(y, p, at, g):
+    """``drift_terms(y, veh)`` from the quotients packed at ``p[at:]`` (:data:`_DRIFT`) and the
+    gravity ``g`` (m/s^2): the same numbers, no division."""
+    vx, vy, vz = y[_S.vx], y[_S.vy], y[_S.vz]
+    pr, qr, rr = y[_S.roll_rate], y[_S.pitch_rate], y[_S.yaw_rate]
+    return (p[at] * vx, p[at + 1] * vy, p[at + 2] * vz - g,
+            p[at + 3] * qr * rr - p[at + 4] * pr, p[at + 5] * pr * rr - p[at + 6] * qr,
+            p[at + 7] * pr * qr - p[at + 8] * rr)
+
+
+@njit(inline="always")
 def _observe(y, cs, p, out, f, sigma, dt):
     """Advance the observers of the six channels by one forward-Euler step of ``dt`` (s):
     ``xhat' = f + b U + Dhat``, ``Dhat' = R^2 [a1 tanh(w1 / R (v - xhat)) + sigma a2 tanh(w2 / R
@@ -194,14 +222,14 @@ def _observe(y, cs, p, out, f, sigma, dt):
 @njit
 def smc_step(t, y, ref, cs, p, veh, dt, out):
     """One control instant of SMC (the Controller step signature)."""
-    _sliding_laws(y, ref, cs, p, veh, dt, out, drift_terms(y, veh),
+    _sliding_laws(y, ref, cs, p, veh, dt, out, _drift(y, p, _SMC_DRIFT, veh[_V.g]),
                   (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
 
 @njit
 def ndo_smc_step(t, y, ref, cs, p, veh, dt, out):
     """One control instant of NDO-SMC: the laws with the estimates, then the observer step."""
-    f = drift_terms(y, veh)
+    f = _drift(y, p, _NDO_DRIFT, veh[_V.g])
     if cs[_F.started] == 0.0:
         for i in range(6):
             cs[_Z.xhat_x + i] = y[_S.vx + i]
@@ -221,6 +249,14 @@ class SMC(CascadeController):
     state = _SMC_STATE
     outputs = _SMC_OUTPUTS
     step = smc_step
+
+    @classmethod
+    def layout(cls):
+        return _SMC_PARAMS
+
+    @classmethod
+    def pack(cls, scenario):
+        return np.concatenate([super().pack(scenario), _drift_quotients(scenario.vehicle)])
 
     @classmethod
     def _static(cls, scenario, ch):

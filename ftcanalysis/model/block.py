@@ -28,11 +28,14 @@ __all__ = ["LANES", "BLOCK", "load_vehicle", "hold_inputs", "put_state", "get_st
 LANES = 8
 _STAGES = ("x", "xt", "k1", "k2", "k3", "k4")
 #: Rows of a block: the state, the stage state and the four slopes (``<row>_<state>``), the
-#: held inputs divided by mass or inertia, the disturbances of the three RK4 times (``d_`` at
-#: t, ``dhalf_`` at t + dt/2, ``dend_`` at t + dt), the vehicle's quotients, the time step.
+#: held inputs and their quotients by mass or inertia, the disturbances of the three RK4 times
+#: (``d_`` at t, ``dhalf_`` at t + dt/2, ``dend_`` at t + dt), the vehicle's mass, inertias and
+#: quotients, the time step, the sines and cosines of the stage state's angles.
 BLOCK = Layout([f"{s}_{n}" for s in _STAGES for n in STATE_NAMES]
+               + [f"u{i}" for i in range(1, 5)]
                + ["accel", "torque_roll", "torque_pitch", "torque_yaw"]
                + [f"{p}_{c}" for p in ("d", "dhalf", "dend") for c in CHANNELS]
+               + ["mass", "Ix", "Iy", "Iz"]
                + ["drag_vx", "drag_vy", "drag_vz", "g", "gyro_roll", "damp_roll", "gyro_pitch",
                   "damp_pitch", "gyro_yaw", "damp_yaw", "dt"]
                + [f"{f}_{a}" for f in ("sin", "cos") for a in ("roll", "pitch", "yaw")])
@@ -45,6 +48,7 @@ _L = LANES
 def load_vehicle(w, j, veh, dt):
     """Lane ``j``'s vehicle (``VehicleParams.pack()``) and time step (s)."""
     m, ix, iy, iz = veh[_V.mass], veh[_V.Ix], veh[_V.Iy], veh[_V.Iz]
+    w[_B.mass * _L + j], w[_B.Ix * _L + j], w[_B.Iy * _L + j], w[_B.Iz * _L + j] = m, ix, iy, iz
     w[_B.drag_vx * _L + j] = -veh[_V.K1] / m
     w[_B.drag_vy * _L + j] = -veh[_V.K2] / m
     w[_B.drag_vz * _L + j] = -veh[_V.K3] / m
@@ -59,12 +63,10 @@ def load_vehicle(w, j, veh, dt):
 
 
 @njit(inline="always")
-def hold_inputs(w, j, u, veh):
+def hold_inputs(w, j, u):
     """Lane ``j``'s applied inputs ``u`` (N, N*m) for the step."""
-    w[_B.accel * _L + j] = u[0] / veh[_V.mass]
-    w[_B.torque_roll * _L + j] = u[1] / veh[_V.Ix]
-    w[_B.torque_pitch * _L + j] = u[2] / veh[_V.Iy]
-    w[_B.torque_yaw * _L + j] = u[3] / veh[_V.Iz]
+    for i in range(4):
+        w[(_B.u1 + i) * _L + j] = u[i]
 
 
 @njit(inline="always")
@@ -141,6 +143,8 @@ def rk4_block(w, n):
     """One RK4 step of lanes ``0..n-1`` (a batch of fewer runs than :data:`LANES` computes no
     more lanes than it has runs): the state rows advance by ``dt`` with the held inputs and the
     disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x) after."""
+    for i in range(4 * _L):      # u1 / mass, u2 / Ix, ...: the rows are in the same order
+        w[_B.accel * _L + i] = w[_B.u1 * _L + i] / w[_B.mass * _L + i]
     for i in range(N_STATES * _L):
         w[_B.xt_x * _L + i] = w[_B.x_x * _L + i]
     _rhs(w, n, _B.k1_x, _B.d_x)
@@ -159,6 +163,9 @@ def rk4_block(w, n):
 
 @njit(inline="always")
 def clear_lane(w, j):
-    """Zero every row of lane ``j`` (an idle lane: its steps compute zeros, never overflow)."""
+    """Zero every row of lane ``j`` but its mass and inertias (one): an idle lane's steps
+    compute finite numbers that nothing reads."""
     for i in range(_N_ROWS):
         w[i * _L + j] = 0.0
+    for i in range(4):
+        w[(_B.mass + i) * _L + j] = 1.0     # mass, Ix, Iy, Iz
