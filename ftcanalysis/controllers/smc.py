@@ -195,18 +195,25 @@ def _drift(y, p, at, g):
 
 
 @njit(inline="always")
-def _observe(y, cs, p, out, f, sigma, dt):
-    """Advance the observers of the six channels by one forward-Euler step of ``dt`` (s):
-    ``xhat' = f + b U + Dhat``, ``Dhat' = R^2 [a1 tanh(w1 / R (v - xhat)) + sigma a2 tanh(w2 / R
-    Dhat)]`` (:mod:`ftcanalysis.observers`); the outputs ``Dhat_*`` are the estimates before the
-    step. The tanh of all channels are computed in one loop (:func:`tanh_inplace`)."""
-    cs[_Z.drift_x], cs[_Z.drift_y], cs[_Z.drift_z] = f[0], f[1], f[2]
-    cs[_Z.drift_roll], cs[_Z.drift_pitch], cs[_Z.drift_yaw] = f[3], f[4], f[5]
+def _observer_tanh(y, cs, p):
+    """The observers' twelve tanh (:func:`tanh_inplace`) of ``w1 / R (v - xhat)`` and ``w2 / R
+    Dhat``, into the work slots. They need only the state at the start of the step, so the step
+    computes them first: their latency then overlaps the sliding-mode laws."""
     for i in range(6):
         q = _P.observer_position_w1_over_R if i < 3 else _P.observer_attitude_w1_over_R
         cs[_Z.tanh_innovation_x + i] = p[q] * (y[_S.vx + i] - cs[_Z.xhat_x + i])
         cs[_Z.tanh_estimate_x + i] = p[q + 1] * cs[_Z.Dhat_x + i]
     tanh_inplace(cs, _Z.tanh_innovation_x, 12)
+
+
+@njit(inline="always")
+def _observe(cs, p, out, f, sigma, dt):
+    """Advance the observers of the six channels by one forward-Euler step of ``dt`` (s):
+    ``xhat' = f + b U + Dhat``, ``Dhat' = R^2 [a1 tanh(w1 / R (v - xhat)) + sigma a2 tanh(w2 / R
+    Dhat)]`` (:mod:`ftcanalysis.observers`; the tanh from :func:`_observer_tanh`); the outputs
+    ``Dhat_*`` are the estimates before the step."""
+    cs[_Z.drift_x], cs[_Z.drift_y], cs[_Z.drift_z] = f[0], f[1], f[2]
+    cs[_Z.drift_roll], cs[_Z.drift_pitch], cs[_Z.drift_yaw] = f[3], f[4], f[5]
     for i in range(6):
         o = _P.observer_position_R if i < 3 else _P.observer_attitude_R
         q = _P.observer_position_w1_over_R if i < 3 else _P.observer_attitude_w1_over_R
@@ -228,16 +235,18 @@ def smc_step(t, y, ref, cs, p, veh, dt, out):
 
 @njit
 def ndo_smc_step(t, y, ref, cs, p, veh, dt, out):
-    """One control instant of NDO-SMC: the laws with the estimates, then the observer step."""
+    """One control instant of NDO-SMC: the observers' tanh, the laws with the estimates, then
+    the observers' step."""
     f = _drift(y, p, _NDO_DRIFT, veh[_V.g])
     if cs[_F.started] == 0.0:
         for i in range(6):
             cs[_Z.xhat_x + i] = y[_S.vx + i]
+    _observer_tanh(y, cs, p)
     dhat = (cs[_Z.Dhat_x], cs[_Z.Dhat_y], cs[_Z.Dhat_z], cs[_Z.Dhat_roll], cs[_Z.Dhat_pitch],
             cs[_Z.Dhat_yaw])
     _sliding_laws(y, ref, cs, p, veh, dt, out, f, dhat)
     sigma = -1.0 if p[_P.observer_sign] == 0.0 else 1.0
-    _observe(y, cs, p, out, f, sigma, dt)
+    _observe(cs, p, out, f, sigma, dt)
 
 
 class SMC(CascadeController):
