@@ -195,7 +195,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
     dh = np.empty(6)
     k1 = np.empty(N_STATES)                     # F(t, x) of a traced step
 {generic_alloc}{stage_alloc}    next_run = 0
-    busy = 1
+    busy = 1                                    # lanes 0..busy-1 hold the runs in flight
     while busy > 0:
         busy = 0
         for ln in range(n_lanes):
@@ -215,7 +215,7 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
 {lane_init}            r = lane_run[ln]
             if r < 0:
                 continue
-            busy += 1
+            busy = ln + 1
             x, cs, out = row_of(X, ln), row_of(CS, ln), row_of(OUT, ln)
             d, dw, U, u_prev = row_of(D, ln), row_of(DW, ln), row_of(U_CMD, ln), row_of(U_PREV, ln)
 {lane_views}            veh, fp = row_of(veh_runs, r), row_of(fp_runs, r)
@@ -283,8 +283,9 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                 for i in range(3):
                     d[i] -= dw[i]
                 lane_k[ln], lane_rows[ln] = k + 1, rows
-        if busy > 0:
-            rk4_block(w, n_lanes)
+        # only the lanes up to the last busy one (the batch's last runs); not in a branch, which
+        # would make numba count the references to w around the sincos calls
+        rk4_block(w, busy)
 '''
 
 _ACTUATE = {

@@ -1,5 +1,6 @@
 """The batch simulator against independent references (solve_ivp, closed forms, itself at n=1)."""
 
+import os
 import numpy as np
 import pytest
 from conftest import position_rmse
@@ -351,3 +352,34 @@ def test_runs_with_and_without_a_precomputed_signal_give_the_same_bits(monkeypat
         assert np.array_equal(r.t_end, ref.t_end)
         for k in METRIC_NAMES:
             assert np.array_equal(r.metrics[k], ref.metrics[k], equal_nan=True), k
+
+
+@pytest.mark.parametrize("stages", ["default", "every stage"])
+def test_a_runs_numbers_do_not_depend_on_its_lane_or_its_neighbours(stages):
+    """The kernels advance runs in lanes of a block (:mod:`ftcanalysis.model.block`), a lane
+    taking the next run when its run ends. A run alone (one lane), and the same run twelfth in a
+    batch of 20 whose others are shorter, longer, differently faulted and in part diverging (so
+    that it starts in a refilled lane, beside other lanes, in one of the two threads' slices):
+    the same bits in every trace column, metric, status and end time."""
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench"))
+    from simulate import STAGES
+
+    extra = [] if stages == "default" else STAGES["sensors"] + STAGES["rotors"] + STAGES["wind"]
+    run = load_scenario("paper-fault-accel", extra + ["duration=1.5"])
+    others = [load_scenario("paper-fault-accel", extra + [
+        f"duration={d}", f"faults.rho[1]={rho}", f"divergence.position_error={bound}"])
+        for d, rho, bound in zip([0.3, 2.0, 0.7, 1.1, 0.2, 1.9, 0.5, 1.5, 0.9, 0.4] * 2,
+                                 [1.0, 0.7, 0.05, 0.9, 0.6, 0.02, 0.8, 0.5, 1.0, 0.3] * 2,
+                                 [5.0, 0.003, 5.0, 5.0, 0.01, 5.0, 0.002, 5.0] * 3)]
+    batch = others[:11] + [run] + others[11:19]
+    alone = simulate([run], "ndo-smc", traces=True, trace_every=3)
+    many = simulate(batch, "ndo-smc", traces=True, trace_every=3)
+    assert "ok" in set(many.status) and len(set(many.status)) > 1     # some diverge
+    rows = alone.trace_rows[0]
+    assert many.trace_rows[11] == rows
+    assert np.array_equal(many.traces[11][:rows], alone.traces[0][:rows], equal_nan=True)
+    assert many.status[11] == alone.status[0] and many.t_end[11] == alone.t_end[0]
+    for k in METRIC_NAMES:
+        assert np.array_equal(many.metrics[k][11], alone.metrics[k][0], equal_nan=True), k

@@ -93,8 +93,9 @@ def put_disturbance(w, j, row, d):
 
 @njit(internal=True)
 def _sincos(w):
-    """The ``sin_`` and ``cos_`` rows of the stage state's angles (every lane; one compiled loop
-    for the four stages: the polynomials inlined four times took seconds to compile)."""
+    """The ``sin_`` and ``cos_`` rows of the stage state's angles, every lane (one compiled
+    loop for the four stages: the polynomials inlined four times took seconds to compile; one
+    loop of a constant count, which numba's reference-count pruning understands)."""
     for i in range(3 * _L):     # the three angles' rows are adjacent
         w[_B.sin_roll * _L + i], w[_B.cos_roll * _L + i] = sincos(w[_B.xt_roll * _L + i])
 
