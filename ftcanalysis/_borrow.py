@@ -25,7 +25,7 @@ def row(typingctx, a, i):
     if not (isinstance(a, types.Array) and a.ndim >= 2 and a.layout == "C"
             and isinstance(i, types.Integer)):
         return None
-    view = a.copy(ndim=a.ndim - 1, layout="C", readonly=False)
+    view = a.copy(ndim=a.ndim - 1, layout="C")
 
     def codegen(context, builder, signature, args):
         src = make_array(a)(context, builder, args[0])

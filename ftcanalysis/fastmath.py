@@ -1,10 +1,12 @@
-"""Elementary functions over short arrays, written so that LLVM vectorises them (layer L0).
+"""Elementary functions written so that LLVM vectorises the loops that call them (layer L0).
 
-numba calls libm for ``np.tanh``, one value at a time (about 7 ns a call in the observer's
-step); a loop over an array of :func:`tanh_inplace` computes four values per instruction with
-AVX2 and is within one ulp of the correctly rounded result (the ``tests/test_fastmath.py``
-reference is mpmath at 40 digits; libm's ``tanh`` is within one ulp too, and differs from this
-one in about a fifth of the last bits).
+numba calls libm for ``np.tanh``, ``np.sin`` and ``np.cos``, one value at a time. The functions
+here are branch-free (both sides of a range test computed, one selected), so that a loop of
+them over an array computes four values per instruction with AVX2: :func:`tanh_inplace` for
+NDO-SMC's twelve observer tanh, :func:`sincos` for the angles of the plant's block
+(:mod:`ftcanalysis.model.block`). Both are within one ulp of the correctly rounded result
+(``tests/test_fastmath.py``: mpmath at 40 digits; libm's are within one ulp too, so the two
+differ in some last bits). Called one value at a time they are slower than libm's.
 
 With the environment variable ``FTC_STRICT_MATH=1`` (read when the package is imported) every
 function here calls libm instead: the kernels then give the bits of libm's functions, and the

@@ -142,8 +142,9 @@ def _stage(w, n, weight, k):
 @njit(inline="always")
 def rk4_block(w, n):
     """One RK4 step of lanes ``0..n-1`` (the kernels pass the last busy lane + 1, so that a
-    batch's last runs do not pay for idle lanes): the state rows advance by ``dt`` with the held inputs and the
-    disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x) after."""
+    batch's last runs do not pay for idle lanes): the state rows advance by ``dt`` with the
+    held inputs and the disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_``
+    holds F(t, x) after."""
     for i in range(4 * _L):      # u1 / mass, u2 / Ix, ...: the rows are in the same order
         w[_B.accel * _L + i] = w[_B.u1 * _L + i] / w[_B.mass * _L + i]
     for i in range(N_STATES * _L):
