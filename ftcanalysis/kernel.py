@@ -30,7 +30,8 @@ rows of the batch through :func:`ftcanalysis._borrow.row` (views that are not re
 Every kernel is compiled without the GIL; the simulator spreads a batch over the cores by
 calling it from threads on contiguous slices of the runs. This gives the same throughput as
 numba's ``prange`` and saves its parallel-loop compilation (about 1.3 s per kernel), which
-matters now that a report compiles one kernel per controller. :func:`diverged` is compiled here.
+matters now that a report compiles one kernel per controller. :func:`diverged` and
+:func:`disturbances` are compiled here.
 """
 
 import contextlib
@@ -48,6 +49,7 @@ from .layout import Layout
 from .metrics import ROTOR_ACCUMULATORS as ROTOR_OUT
 from .scenarios import DivergenceLimits
 from .controllers import get_controller, source_key
+from .disturbances import evaluate
 from .model.block import BLOCK
 from .model.dynamics import VEHICLE
 from .sensors import MEASURED
@@ -56,7 +58,7 @@ from .wind import WIND_TRACE
 from .model.state import CHANNELS, INPUT_NAMES, N_STATES, STATE, STATE_NAMES
 from .trajectory import N_REF, REFERENCE
 
-__all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "STATUS",
+__all__ = ["Composition", "build_kernel", "kernel_path", "diverged", "disturbances", "STATUS",
            "TRACE_BASE", "MEASUREMENTS", "ACTUATORS", "ROTOR_TRACE", "ROTOR_OUT",
            "MEASURED_TRACE", "ENVIRONMENTS", "STAGE_COLUMNS", "stage_columns"]
 
@@ -72,7 +74,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "13"
+_TEMPLATE_VERSION = "14"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R, _SG = STATE.at, REFERENCE.at, SIGNAL.at
@@ -96,6 +98,18 @@ def diverged(x, ref, tilt, bound):
         if not np.isfinite(x[i]):
             code = 1
     return code
+
+
+@njit(inline="always")
+def disturbances(t, table, signal, row, col, dw, d):
+    """``d``: the disturbances at ``t`` (s) of a run's term ``table``, plus those of the
+    precomputed ``signal``'s ``row`` from column ``col`` (one of the two is zero), plus the
+    wind's drag acceleration ``dw`` (x, y, z; zeros in still air)."""
+    evaluate(t, table, d)
+    for i in range(6):
+        d[i] += signal[row, col + i]
+    for i in range(3):
+        d[i] += dw[i]
 
 
 #: Actuator stages: name -> what lies between the commanded and the delivered inputs.
@@ -156,7 +170,7 @@ from ftcanalysis._jit import cached_njit
 from ftcanalysis.controllers import get_controller
 from ftcanalysis.disturbances import evaluate
 from ftcanalysis.faults import apply_fault, rotor_chain
-from ftcanalysis.kernel import diverged
+from ftcanalysis.kernel import disturbances, diverged
 from ftcanalysis.wind import start_wind, wind_step
 from ftcanalysis.metrics import accumulate
 from ftcanalysis.sensors import history_rows, measure, start_sensors
@@ -268,17 +282,9 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                 hold_inputs(w, ln, u)
                 put_disturbance(w, ln, {b_d}, d)
                 row = sig_base + 1 + k * sig_stride
-                evaluate(t + 0.5 * dt, table, dh)
-                for i in range(6):
-                    dh[i] += signal[row, {g_half} + i]
-                for i in range(3):
-                    dh[i] += dw[i]
+                disturbances(t + 0.5 * dt, table, signal, row, {g_half}, dw, dh)
                 put_disturbance(w, ln, {b_dhalf}, dh)
-                evaluate(t + dt, table, d)
-                for i in range(6):
-                    d[i] += signal[row, {g_end} + i]
-                for i in range(3):
-                    d[i] += dw[i]
+                disturbances(t + dt, table, signal, row, {g_end}, dw, d)
                 put_disturbance(w, ln, {b_dend}, d)
                 for i in range(3):
                     d[i] -= dw[i]
