@@ -5,15 +5,44 @@ the child; so work is forked only from a process's main thread while no other th
 the processes started here start no thread in this one (a ``Pipe`` per process, no pool).
 """
 
+import contextlib
 import multiprocessing as mp
 import os
 import signal
 import threading
 
-__all__ = ["usable_cores", "can_fork", "die_with_parent", "start", "map_shares", "calls"]
+__all__ = ["usable_cores", "can_fork", "die_with_parent", "stops_deferred", "start",
+           "map_shares", "calls"]
 
 #: The signals that stop a command (the CLI handles them in the parent only).
 _STOPS = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextlib.contextmanager
+def stops_deferred():
+    """Hold SIGINT and SIGTERM inside the block: one that arrives meanwhile is raised again
+    when the block ends, with the handlers of before.
+
+    Starting a thread waits on a lock, and a KeyboardInterrupt raised inside that wait can
+    leave the lock released twice (``RuntimeError: release unlocked lock``) instead of stopping
+    the command cleanly. Python runs signal handlers in the main thread only, so elsewhere this
+    does nothing.
+    """
+    previous = {s: signal.getsignal(s) for s in _STOPS}
+    if (threading.current_thread() is not threading.main_thread()
+            or any(h is None for h in previous.values())):    # a handler not set from Python
+        yield
+        return
+    caught = []
+    for s in _STOPS:
+        signal.signal(s, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if caught:
+            signal.raise_signal(caught[0])
 
 
 def usable_cores():

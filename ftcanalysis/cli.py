@@ -757,6 +757,15 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _interrupted(exc):
+    """Whether ``exc`` was raised while a KeyboardInterrupt was being handled."""
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__context__
+    return False
+
+
 def main(argv=None):
     """Entry point of ``ftc``; returns the exit code.
 
@@ -792,7 +801,11 @@ def main(argv=None):
             return _COMMANDS[args.command](args)
     except ConfigError as exc:
         return _fail(exc.problems)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RuntimeError) as exc:
+        # a KeyboardInterrupt inside a lock's wait (a thread or a process starting) can come
+        # out as the lock's "release unlocked lock"
+        if not isinstance(exc, KeyboardInterrupt) and not _interrupted(exc):
+            raise
         print(f"ftc {args.command}: interrupted; outputs are the previous complete ones or "
               "none" + ("; finish with --resume" if args.command == "sweep" else ""),
               file=sys.stderr)

@@ -369,11 +369,13 @@ def _run_calls(calls):
 
     # The compiled kernels run in daemon threads while this thread waits in short steps, so
     # that SIGINT and SIGTERM are handled within a fraction of a second even during one long
-    # run (a kernel cannot be stopped, but the process can leave it behind and exit).
+    # run (a kernel cannot be stopped, but the process can leave it behind and exit). A signal
+    # that arrives while they start is raised once they have all started, in the loop below.
     pool = [threading.Thread(target=worker, daemon=True, name="ftc-kernel")
             for _ in range(min(threads, len(tasks)))]
-    for t in pool:
-        t.start()
+    with _fork.stops_deferred():
+        for t in pool:
+            t.start()
     for t in pool:
         while t.is_alive():
             t.join(0.1)

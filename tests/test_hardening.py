@@ -184,6 +184,64 @@ def test_interrupt_message_and_code(monkeypatch, capsys):
     assert "interrupted" in capsys.readouterr().err
 
 
+def test_an_interrupt_that_breaks_a_lock_is_still_an_interrupt(monkeypatch, capsys):
+    """A KeyboardInterrupt inside a lock's wait can come out as "release unlocked lock"
+    (seen when Ctrl-C reached a sweep while its kernel threads started): exit 130 as for the
+    interrupt itself; any other RuntimeError stays an error."""
+    import ftcanalysis.cli as cli
+
+    def broken_lock(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise RuntimeError("release unlocked lock") from None
+
+    def plain(args):
+        raise RuntimeError("something else")
+
+    monkeypatch.setitem(cli._COMMANDS, "compare", broken_lock)
+    assert main(["compare", "--scenario", "paper-nominal"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    monkeypatch.setitem(cli._COMMANDS, "compare", plain)
+    with pytest.raises(RuntimeError, match="something else"):
+        main(["compare", "--scenario", "paper-nominal"])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_kernel_threads_start_comes_after_they_started(monkeypatch, sig):
+    """The signal is sent from inside each thread's ``start``; it is raised once every thread
+    has started (under the CLI's handlers: KeyboardInterrupt for both), and the handlers of
+    before are back."""
+    import threading
+
+    import numba
+
+    import ftcanalysis.cli as cli
+    from ftcanalysis.simulator import _run_calls
+
+    started, original = [], threading.Thread.start
+
+    def start(self):
+        if self.name == "ftc-kernel":
+            os.kill(os.getpid(), sig)
+            started.append(self)
+        original(self)
+
+    monkeypatch.setattr(threading.Thread, "start", start)
+    before = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, cli._interrupt)
+    try:
+        runs = np.zeros((4, 1))
+        with pytest.raises(KeyboardInterrupt):
+            _run_calls([(lambda *views: None, 4, [runs], [], [])])
+        assert len(started) == min(4, numba.get_num_threads())
+        assert all(t.ident is not None for t in started)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.getsignal(signal.SIGTERM) is cli._interrupt
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
 def test_help_exits_0_and_usage_errors_are_one_line(capsys):
     assert main(["--help"]) == 0
     assert main(["simulate", "--scenario"]) == 2

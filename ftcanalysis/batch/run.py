@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass
 
 from .._config import build
-from .._fork import die_with_parent
+from .._fork import die_with_parent, stops_deferred
 from .._output import MARKER, SWEEP_FILES, dumps, write_atomic, write_marker
 from ..controllers import plugin_paths
 from ..metrics import METRIC_NAMES
@@ -241,7 +241,8 @@ def _run_process(spec, chunks, write, bar, workers, plugins):
     if bar is not None:             # per-run progress: workers count their finished runs
         queue, stop = context.Queue(), threading.Event()
         drainer = threading.Thread(target=_drain, args=(queue, bar, stop), daemon=True)
-        drainer.start()
+        with stops_deferred():
+            drainer.start()
     try:
         _process_loop(spec, chunks, write, workers, plugins, context, queue)
     finally:
