@@ -91,11 +91,10 @@ def put_disturbance(w, j, row, d):
         w[(row + i) * _L + j] = d[i]
 
 
-@njit(internal=True)
+@njit(inline="always")
 def _sincos(w):
-    """The ``sin_`` and ``cos_`` rows of the stage state's angles, every lane (one compiled
-    loop for the four stages: the polynomials inlined four times took seconds to compile; one
-    loop of a constant count, which numba's reference-count pruning understands)."""
+    """The ``sin_`` and ``cos_`` rows of the stage state's angles, every lane (inlined once:
+    the four stages are one loop, see :func:`rk4_block`)."""
     for i in range(3 * _L):     # the three angles' rows are adjacent
         w[_B.sin_roll * _L + i], w[_B.cos_roll * _L + i] = sincos(w[_B.xt_roll * _L + i])
 
@@ -139,7 +138,14 @@ def _stage(w, n, weight, k):
                                          + weight * w[_B.dt * _L + j] * w[(k + i) * _L + j])
 
 
-@njit(inline="always")
+#: The four RK4 stages: the rows of their slopes and disturbances, the weight of the next
+#: stage state (the fourth's, zero, is never read: the next step starts from its state).
+_SLOPES = (_B.k1_x, _B.k2_x, _B.k3_x, _B.k4_x)
+_TIMES = (_B.d_x, _B.dhalf_x, _B.dhalf_x, _B.dend_x)
+_WEIGHTS = (0.5, 0.5, 1.0, 0.0)
+
+
+@njit(internal=True)
 def rk4_block(w, n):
     """One RK4 step of lanes ``0..n-1`` (the kernels pass the last busy lane + 1, so that a
     batch's last runs do not pay for idle lanes): the state rows advance by ``dt`` with the
@@ -149,13 +155,9 @@ def rk4_block(w, n):
         w[_B.accel * _L + i] = w[_B.u1 * _L + i] / w[_B.mass * _L + i]
     for i in range(N_STATES * _L):
         w[_B.xt_x * _L + i] = w[_B.x_x * _L + i]
-    _rhs(w, n, _B.k1_x, _B.d_x)
-    _stage(w, n, 0.5, _B.k1_x)
-    _rhs(w, n, _B.k2_x, _B.dhalf_x)
-    _stage(w, n, 0.5, _B.k2_x)
-    _rhs(w, n, _B.k3_x, _B.dhalf_x)
-    _stage(w, n, 1.0, _B.k3_x)
-    _rhs(w, n, _B.k4_x, _B.dend_x)
+    for s in range(4):      # one inlined copy of the slopes' code, not four
+        _rhs(w, n, _SLOPES[s], _TIMES[s])
+        _stage(w, n, _WEIGHTS[s], _SLOPES[s])
     for i in range(N_STATES):
         for j in range(n):
             w[(_B.x_x + i) * _L + j] += w[_B.dt * _L + j] / 6.0 * (
