@@ -1,9 +1,29 @@
-"""Shared helpers of the test suite."""
+"""Shared helpers of the test suite.
 
-import numpy as np
-import pytest
+The suite runs with a cache folder of its own (``FTC_CACHE_DIR``, empty at the start, removed
+at the end) unless one is set: the tests see what a fresh install sees, not the compiled
+kernels and analyses that earlier runs on the machine left in the platform's cache folder (with
+those, one test took 2 s or 77 s depending on the machine's history).
+"""
 
-from ftcanalysis.scenarios import load_scenario
+import os
+import shutil
+import tempfile
+
+if not os.environ.get("FTC_CACHE_DIR"):        # before ftcanalysis is imported
+    os.environ["FTC_CACHE_DIR"] = _OWN_CACHE = tempfile.mkdtemp(prefix="ftc-tests-cache-")
+else:
+    _OWN_CACHE = None
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from ftcanalysis.scenarios import load_scenario  # noqa: E402
+
+
+def pytest_unconfigure(config):
+    if _OWN_CACHE is not None:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
