@@ -304,6 +304,31 @@ def test_disk_margins_against_the_sensitivity_by_hand(analysis):
     assert checked >= 12
 
 
+@pytest.mark.parametrize("scenario", ["paper-nominal", "paper-fault", "rotor-out"])
+def test_disk_margins_equal_python_controls(scenario):
+    """``la.disk_margins`` is python-control's ``disk_margins(L, omega)`` (skew 0) with its
+    frequency loop batched: the same three numbers within 1e-12 relative (2e-15 seen) on every
+    loop of the scenario, healthy and at its faults, and python-control's own answer where the
+    loop is singular on the grid (a pole at a grid frequency)."""
+    import control as ct
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = la.linear_analysis(load_scenario(scenario))
+        compared = 0
+        for group in (a.loops, a.faulty_loops):
+            for by in group.values():
+                for L in by.values():
+                    got = la.disk_margins(L, la._OMEGA)
+                    want = ct.disk_margins(L, la._OMEGA)
+                    assert got == pytest.approx(want, rel=1e-12, abs=0), L.name
+                    compared += 1
+        assert compared >= 30
+        w = np.array([0.5, 1.0, 2.0])              # L = 1 / (s^2 + 1): a pole at w = 1
+        L = ct.ss([[0.0, 1.0], [-1.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+        assert la.disk_margins(L, w) == pytest.approx(ct.disk_margins(L, w), rel=1e-12)
+
+
 _STUDY = """
 import json, sys
 from ftcanalysis.report.study import run_study

@@ -17,7 +17,8 @@
    commanded ``U``. PID: ``U = -kp q - kd q' - ki int q`` (anti-windup clamp inactive).
 3. The loop is broken at the plant input, ``L = -K P``: gain margins (upper and lower), phase
    margin, crossovers, delay margin, closed-loop bandwidth (of ``L / (1 + L)``), peak sensitivity
-   and python-control's disk margin, of the healthy loop and of the loop at the scenario's faults
+   and the balanced disk margin (python-control's, its frequency loop batched:
+   :func:`disk_margins`), of the healthy loop and of the loop at the scenario's faults
    (``at_faults``: ``rho L`` with the effectiveness ``rho`` of the channel's actuator, see
    :data:`ACTUATOR`; the biases do not enter a linear margin). ``rho_min`` is the smallest
    actuator effectiveness that keeps the linear closed loop stable (eigenvalues; it equals the
@@ -42,7 +43,7 @@ from .numeric import NUMERIC_ERRORS, not_computable
 from .rotors import channel_effectiveness
 
 __all__ = ["hover_plant", "linearize_hover", "channel_plant", "controller", "loop",
-           "closed_loop", "loop_margins", "observer_tf", "bode", "linear_analysis",
+           "closed_loop", "loop_margins", "disk_margins", "observer_tf", "bode", "linear_analysis",
            "LinearAnalysis",
            "SWITCHING_TREATMENT", "ACTUATOR", "cascade_rho_min", "DRIVING_ANGLE", "MARGIN_KEYS",
            "NO_LINEAR_MODEL"]
@@ -295,7 +296,7 @@ def loop_margins(L, plant=None, ctrl=None):
     resp = Lt(1j * _OMEGA)
     peak = float(np.max(np.abs(1.0 / (1.0 + resp))))
     try:
-        dm, dgm, dpm = ct.disk_margins(L, _OMEGA)
+        dm, dgm, dpm = disk_margins(L, _OMEGA)
         disk = {"disk_margin": float(dm), "disk_gain_margin": float(dgm),
                 "disk_phase_margin_deg": float(dpm)}
     except Exception as exc:  # python-control raises on some marginal loops   # noqa: BLE001
@@ -312,6 +313,42 @@ def loop_margins(L, plant=None, ctrl=None):
         **({"rho_min": _rho_min(plant, ctrl)} if plant is not None else {}),
         **disk,
     }
+
+
+def disk_margins(L, omega):
+    """Balanced disk margins of a SISO loop on the grid ``omega`` (rad/s): python-control's
+    ``disk_margins(L, omega)`` (skew 0), its frequency loop written as one batched solve.
+
+    ``alpha = 1 / max |S - 1/2|`` with ``S = 1 / (1 + L(jw))``, ``L(jw) = C (jwI - A)^-1 B + D``;
+    gain margin ``20 log10((1 + alpha/2) / (1 - alpha/2))`` dB (``inf`` for ``alpha >= 2``) and
+    phase margin ``2 atan(alpha / 2)`` (deg), the closed forms of python-control's real-axis
+    intercepts of the disk at skew 0 (Seiler, Packard and Gahinet 2020). A loop singular or
+    not finite on the grid goes to python-control itself. ``tests/test_linear.py`` compares
+    both on every built-in loop.
+
+    Returns
+    -------
+    tuple of float
+        ``(alpha, gain margin dB, phase margin deg)``.
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
+    if A.shape[0] and B.shape[1] == C.shape[0] == 1:
+        s = 1j * np.asarray(omega, dtype=float)[:, None, None]
+        try:
+            x = np.linalg.solve(s * np.eye(A.shape[0]) - A, np.broadcast_to(B, s.shape[:1]
+                                                                           + B.shape))
+        except np.linalg.LinAlgError:
+            x = None
+        if x is not None:
+            resp = (C @ x)[:, 0, 0] + D[0, 0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                peak = np.abs(1.0 / (1.0 + resp) - 0.5)
+            if np.all(np.isfinite(peak)) and peak.size:
+                alpha = 1.0 / float(np.max(peak))
+                half = alpha / 2
+                gain = float(20 * np.log10((1 + half) / (1 - half))) if alpha < 2 else np.inf
+                return alpha, gain, float(np.degrees(2 * np.arctan(half)))
+    return _ct().disk_margins(L, omega)
 
 
 #: Margins given both for the healthy loop and at the scenario's faults.

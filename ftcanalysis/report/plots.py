@@ -10,8 +10,8 @@ import re
 
 import numpy as np
 
-__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "COLORS", "STYLES", "color",
-           "style"]
+__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "BODE_PARTS", "COLORS",
+           "STYLES", "color", "style"]
 
 BINS = 400
 #: Okabe-Ito colours (safe for the common colour-vision deficiencies), with a line style each
@@ -341,11 +341,18 @@ def _margin_marks(ax_mag, ax_ph, w, mag, ph, margins, c):
             ax_mag.plot([wp], [m], "v", color=c, markersize=4)
 
 
-def bode_figures(bode, margins=None):
+#: The Bode figures, in the report's order: the loops of two channel groups and the observers.
+BODE_PARTS = {"position": ("x", "y", "z"), "attitude": ("roll", "pitch", "yaw"),
+              "observer": ()}
+
+
+def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS)):
     """Bode plots of the loops and of the observers: list of ``(caption, svg)``.
 
     ``margins`` is the ``loops`` document of ``ftc linear`` of the same scenario; its
-    crossovers give the margin markers.
+    crossovers give the margin markers. ``parts`` (names of :data:`BODE_PARTS`) chooses the
+    figures, so that they can be drawn in separate processes; a part with nothing to show has
+    no figure.
     """
     import matplotlib
 
@@ -353,9 +360,11 @@ def bode_figures(bode, margins=None):
     margins = margins or {}
     with matplotlib.rc_context(_RC):
         loops = bode.get("loops", {})
-        groups = [("position", [c for c in ("x", "y", "z") if c in loops]),
-                  ("attitude", [c for c in ("roll", "pitch", "yaw") if c in loops])]
-        for title, channels in groups:
+        for title in parts:
+            if title == "observer":
+                figs += _observer_figure(bode.get("observer", {}))
+                continue
+            channels = [c for c in BODE_PARTS[title] if c in loops]
             if not channels:
                 continue
             fig, ax = _figure(2, len(channels), height=2.1, sharex=True)
@@ -374,17 +383,20 @@ def bode_figures(bode, margins=None):
                          "input (switching terms dropped). Markers: phase margin (vertical bar "
                          "from −180° at the gain crossover) and gain margin (bar up to 0 dB at "
                          "a phase crossover).", to_svg(fig)))
-        obs = bode.get("observer", {})
-        if obs:
-            fig, ax = _figure(1, 1, height=2.6)
-            for k, (name, (w, mag, _)) in enumerate(obs.items()):
-                ax[0, 0].semilogx(w, mag, color=("#332288", "#117733")[k % 2],
-                                  linestyle=("-", "--")[k % 2], label=f"{name} observer")
-            ax[0, 0].axhline(-3, color="k", linewidth=0.5, linestyle=":")
-            ax[0, 0].axvspan(0.3, 0.7, color="#DDCC77", alpha=0.4,
-                             label="paper's disturbances (0.3-0.7 rad/s)")
-            ax[0, 0].set(xlabel="ω [rad/s]", ylabel="|D̂ / D| [dB]", ylim=(-60, 5))
-            ax[0, 0].legend(loc="best")
-            figs.append(("Observer: estimate over true disturbance (linearised, stable sign); "
-                         "dotted: −3 dB.", to_svg(fig)))
     return figs
+
+
+def _observer_figure(obs):
+    if not obs:
+        return []
+    fig, ax = _figure(1, 1, height=2.6)
+    for k, (name, (w, mag, _)) in enumerate(obs.items()):
+        ax[0, 0].semilogx(w, mag, color=("#332288", "#117733")[k % 2],
+                          linestyle=("-", "--")[k % 2], label=f"{name} observer")
+    ax[0, 0].axhline(-3, color="k", linewidth=0.5, linestyle=":")
+    ax[0, 0].axvspan(0.3, 0.7, color="#DDCC77", alpha=0.4,
+                     label="paper's disturbances (0.3-0.7 rad/s)")
+    ax[0, 0].set(xlabel="ω [rad/s]", ylabel="|D̂ / D| [dB]", ylim=(-60, 5))
+    ax[0, 0].legend(loc="best")
+    return [("Observer: estimate over true disturbance (linearised, stable sign); "
+             "dotted: −3 dB.", to_svg(fig))]

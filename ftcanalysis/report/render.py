@@ -19,7 +19,7 @@ from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .._fork import calls, map_shares
-from .plots import bode_figures, scenario_figures
+from .plots import BODE_PARTS, bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
            "versions", "data_files", "draw_all"]
@@ -379,7 +379,10 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     study.complete()           # the linear analyses, computed meanwhile (run_study(wait=False))
     claims = findings.claims(study)
     margins = study.linear[0]["loops"] if study.linear else {}
-    drawn += reuse.figures([(bode_figures, (study.bode, margins))], draw_all, use_cache)
+    # one job a figure, so that they are drawn side by side
+    bode = [f for figs in reuse.figures([(bode_figures, (study.bode, margins, (part,)))
+                                         for part in BODE_PARTS], draw_all, use_cache)
+            for f in figs]
     sections = []
     for i, s in enumerate(study.scenarios):
         figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]
@@ -387,7 +390,7 @@ def render_report(study, out_dir, progress=None, use_cache=True):
                          "figures": figures, "anchor": findings.anchor(s.name),
                          "toml": files["scenarios"][i], "trace_period": _period(study, i),
                          "traces": list(zip(study.results[i].controllers, files["traces"][i]))})
-    bode = [(cap, Markup(svg)) for cap, svg in drawn[-1]]
+    bode = [(cap, Markup(svg)) for cap, svg in bode]
     t1 = time.perf_counter()
     say("rendering")
     env = environment()
