@@ -92,18 +92,20 @@ def put_disturbance(w, j, row, d):
 
 
 @njit(inline="always")
-def _sincos(w):
-    """The ``sin_`` and ``cos_`` rows of the stage state's angles, every lane (inlined once:
-    the four stages are one loop, see :func:`rk4_block`)."""
-    for i in range(3 * _L):     # the three angles' rows are adjacent
-        w[_B.sin_roll * _L + i], w[_B.cos_roll * _L + i] = sincos(w[_B.xt_roll * _L + i])
+def _sincos(w, n):
+    """The ``sin_`` and ``cos_`` rows of the stage state's angles, lanes ``0..n-1`` (inlined
+    once: the four stages are one loop, see :func:`rk4_block`)."""
+    for a in range(3):          # the three angles' rows are adjacent, in each group
+        for j in range(n):
+            w[(_B.sin_roll + a) * _L + j], w[(_B.cos_roll + a) * _L + j] = sincos(
+                w[(_B.xt_roll + a) * _L + j])
 
 
 @njit(inline="always")
 def _rhs(w, n, dst, dist):
     """Slopes of lanes ``0..n-1`` at the stage state (``xt_`` rows) into the rows from ``dst``,
     with the disturbances of the rows from ``dist`` (the arithmetic of ``plant_rhs``)."""
-    _sincos(w)
+    _sincos(w, n)
     for j in range(n):
         sph, cph = w[_B.sin_roll * _L + j], w[_B.cos_roll * _L + j]
         sth, cth = w[_B.sin_pitch * _L + j], w[_B.cos_pitch * _L + j]
