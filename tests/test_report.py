@@ -455,3 +455,26 @@ def test_the_reuse_caches_keep_the_most_recently_used_files(tmp_path):
     os.utime(tmp_path / "entry0", (2000, 2000))          # used last
     trim(tmp_path, 300)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["entry0", "entry3", "entry4"]
+
+
+def test_bode_figures_drawn_part_by_part_are_the_figures_drawn_together():
+    """The report draws its three Bode figures as three jobs (side by side in forked
+    processes): each part's SVG is byte for byte the one a single call draws, in the same
+    order, and a part with nothing to show (no stable observer) has no figure."""
+    import warnings
+
+    from ftcanalysis.analysis.linear import linear_analysis
+    from ftcanalysis.report.plots import BODE_PARTS, bode_figures
+    from ftcanalysis.report.study import _arrays, _bode
+    from ftcanalysis.scenarios import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lin = linear_analysis(load_scenario("paper-nominal"))
+    bode = _arrays(_bode(lin))
+    margins = lin.numbers["loops"]
+    together = bode_figures(bode, margins)
+    parts = [bode_figures(bode, margins, (part,)) for part in BODE_PARTS]
+    assert [len(p) for p in parts] == [1, 1, 1]
+    assert [f for p in parts for f in p] == together
+    assert bode_figures({**bode, "observer": {}}, margins, ("observer",)) == []
