@@ -324,7 +324,7 @@ def disk_margins(L, omega):
     phase margin ``2 atan(alpha / 2)`` (deg), the closed forms of python-control's real-axis
     intercepts of the disk at skew 0 (Seiler, Packard and Gahinet 2020). A loop singular or
     not finite on the grid goes to python-control itself. ``tests/test_linear.py`` compares
-    both on every built-in loop.
+    the two on every loop of three built-in scenarios, healthy and at their faults.
 
     Returns
     -------
