@@ -511,3 +511,23 @@ def test_ctrl_c_under_the_dask_executor_is_one_line(tmp_path):
     lines = [ln for ln in err.strip().splitlines() if "dask dashboard at" not in ln]
     assert proc.returncode == 130 and len(lines) == 1, err
     assert "interrupted" in lines[0] and "Traceback" not in err
+
+
+def test_ecdf_steps_thin_a_large_sample_within_a_step_of_the_full_ecdf():
+    """The sweep page's ECDF: every point for a small sample; for 10,000 values 800 corners,
+    the first and the last kept, and the step function they draw (``where="post"``) within
+    1/799 of the full ECDF at every sample value (12/10,000 here: ranks 12 or 13 apart)."""
+    import numpy as np
+
+    from ftcanalysis.report.sweep import ecdf_steps
+
+    small = [3.0, 1.0, 2.0]
+    x, y = ecdf_steps(small)
+    assert x.tolist() == [1.0, 2.0, 3.0] and y.tolist() == [1 / 3, 2 / 3, 1.0]
+    values = np.random.default_rng(7).lognormal(size=10_000)
+    x, y = ecdf_steps(values, points=800)
+    full = np.sort(values)
+    assert len(x) == 800 and x[0] == full[0] and x[-1] == full[-1] and y[-1] == 1.0
+    exact = np.arange(1, len(full) + 1) / len(full)
+    drawn = y[np.searchsorted(x, full, side="right") - 1]
+    assert np.max(np.abs(drawn - exact)) <= 1 / 799

@@ -8,10 +8,10 @@ from .._config import build
 from .._output import write_atomic
 from ..analysis.linear import ACTUATOR, DRIVING_ANGLE
 from ..scenarios import Scenario
-from .plots import _figure, color, to_svg
+from .plots import BINS, _figure, color, to_svg
 from .render import environment, versions
 
-__all__ = ["render_sweep", "linear_rho_min", "envelope_sentences"]
+__all__ = ["render_sweep", "linear_rho_min", "envelope_sentences", "ecdf_steps", "MARKED_VALUES"]
 
 
 def linear_rho_min(spec, key):
@@ -78,6 +78,23 @@ def _label(value):
     return str(value).replace("$", r"\$")
 
 
+#: Axes with more values than this are drawn as lines without a marker at every value.
+MARKED_VALUES = 40
+
+
+def ecdf_steps(values, points=2 * BINS):
+    """The corners ``(x, y)`` of the ECDF of ``values`` for a ``where="post"`` step plot: every
+    sorted value and its fraction ``k / n``, or, for more than ``points`` values, ``points``
+    of them at evenly spaced ranks, the first and the last included (the drawn steps then lie
+    within ``1 / (points - 1)`` of the full ECDF, a fraction of a pixel at the page's size)."""
+    x = np.sort(np.asarray(values, dtype=float))
+    y = np.arange(1, len(x) + 1) / len(x)
+    if len(x) > points:
+        keep = np.unique(np.round(np.linspace(0, len(x) - 1, points)).astype(np.int64))
+        x, y = x[keep], y[keep]
+    return x, y
+
+
 def _ecdf_figure(spec, rows, columns):
     """ECDF of the position RMSE of the runs that did not diverge, per controller (and per
     case when there are at most six)."""
@@ -101,8 +118,7 @@ def _ecdf_figure(spec, rows, columns):
         for n, (k, vals) in enumerate(groups):
             if not vals:
                 continue
-            x = np.sort(vals)
-            y = np.arange(1, len(x) + 1) / len(x)
+            x, y = ecdf_steps(vals)
             label = c if k is None else f"{c}, case {k}"
             a.step(x, y, where="post", color=color(c), linestyle=styles[n % len(styles)],
                    label=label)
@@ -130,9 +146,10 @@ def _figures(spec, summary, rows=None, columns=None):
             fig, ax = _figure(1, 2, height=2.6)
             x = values if numeric else list(range(len(values)))
             rho = linear_rho_min(spec, axis["key"]) if numeric else None
+            fmt = "o-" if len(values) <= MARKED_VALUES else "-"
             for c in spec.controllers:
-                ax[0, 0].plot(x, axis["failure_fraction"][c], "o-", color=color(c), label=c)
-                ax[0, 1].plot(x, axis["median_rmse"][c], "o-", color=color(c), label=c)
+                ax[0, 0].plot(x, axis["failure_fraction"][c], fmt, color=color(c), label=c)
+                ax[0, 1].plot(x, axis["median_rmse"][c], fmt, color=color(c), label=c)
                 if rho and c in rho and np.isfinite(rho[c]) and rho[c] > 0:
                     for a in ax[0]:
                         a.axvline(rho[c], color=color(c), linestyle=":", linewidth=1.0)
