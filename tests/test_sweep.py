@@ -356,16 +356,21 @@ def test_sweep_names_are_never_paths(name, tmp_path, capsys, monkeypatch):
 
 
 def test_progress_counts_runs_not_chunks(tmp_path):
-    """One chunk of 20 runs reports after every PROGRESS_STEP runs, and the rows equal those
-    of the same chunk without progress."""
+    """One chunk of 144 runs reports after every PROGRESS_STEP runs; its rows come in the
+    order of its items, equal to those of the same chunk without progress and of the chunk's
+    items in reverse order (the chunk simulates its runs grouped by controller)."""
     from ftcanalysis.batch.run import PROGRESS_STEP, run_chunk
 
-    spec = load_sweep(write(tmp_path, SMALL.format(duration=1.0, n=5)))
-    items = [(c, s, ctrl, spec.cases[c]) for c, s, ctrl in spec.runs()[:20]]
+    spec = load_sweep(write(tmp_path, SMALL.format(duration=0.2, n=12)))
+    items = [(c, s, ctrl, spec.cases[c]) for c, s, ctrl in spec.runs()]
+    assert len(items) == 144 and PROGRESS_STEP == 64
     told = []
     rows = run_chunk(spec.base, spec.axis_keys, items, progress=told.append)
-    assert told == [PROGRESS_STEP, PROGRESS_STEP, 20 - 2 * PROGRESS_STEP]
+    assert told == [64, 64, 16]
+    k = len(spec.axis_keys)     # a row: case, the axis values, controller, seed, ...
+    assert [(r[0], r[1 + k], r[2 + k]) for r in rows] == [(c, ctrl, s) for c, s, ctrl, _ in items]
     assert rows == run_chunk(spec.base, spec.axis_keys, items)
+    assert rows == run_chunk(spec.base, spec.axis_keys, items[::-1])[::-1]
 
 
 def test_progress_lines_when_stderr_is_not_a_terminal_and_quiet(tmp_path):

@@ -14,6 +14,7 @@ not grow with flight duration; the parent process alone writes to the store, one
 per chunk.
 """
 
+import dataclasses
 import json
 import math
 import os
@@ -57,12 +58,18 @@ def _cell(value):
         else json.dumps(value)
 
 
-#: Runs simulated together inside a chunk between two progress reports.
-PROGRESS_STEP = 8
+#: Runs simulated together inside a chunk between two progress reports: the simulator's calls
+#: are few and large, so that its kernels' lanes stay full and its per-call work (the shared
+#: disturbance table of a flight, tens of ms for 40 s) is paid once for many runs.
+PROGRESS_STEP = 64
 
 
 def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
-    """Simulate one chunk; returns its store rows.
+    """Simulate one chunk; returns its store rows, in the order of ``items``.
+
+    The chunk's runs are simulated grouped by composition (controller and stages), so that
+    each kernel call takes many runs of its composition (:func:`~ftcanalysis.simulator.simulate`
+    advances them eight at a time; a run's results do not depend on its neighbours).
 
     Parameters
     ----------
@@ -81,18 +88,23 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
     import numba
 
     from ..controllers import load_plugins
+    from ..simulator import composition_of
 
     load_plugins(plugins)
 
     previous = numba.get_num_threads()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     try:
-        scenarios, cache = [], {}
+        built = {}
         for case, seed, _, values in items:
-            if (case, seed) not in cache:
-                cache[case, seed] = build(Scenario, case_table(base, axis_keys, values, seed))
-            scenarios.append(cache[case, seed])
+            if (case, seed) not in built:
+                built[case, seed] = build(Scenario, case_table(base, axis_keys, values, seed))
+        scenarios = [built[case, seed] for case, seed, _, _ in items]
         names = [it[2] for it in items]
+        # runs of one composition next to each other (stable: in the chunk's order otherwise)
+        keys = [dataclasses.astuple(composition_of(s, c)) for s, c in zip(scenarios, names)]
+        order = sorted(range(len(items)), key=keys.__getitem__)
+        scenarios, names = [scenarios[i] for i in order], [names[i] for i in order]
         if progress is None:
             result = simulate(scenarios, names, traces=False)
         else:
@@ -105,13 +117,14 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
             result = type(parts[0]).concat(parts)
     finally:
         numba.set_num_threads(previous)
-    rows = []
-    for i, (case, seed, ctrl, values) in enumerate(items):
-        metrics = [float(result.metrics[m][i]) for m in METRIC_NAMES]
+    rows = [None] * len(items)
+    for j, i in enumerate(order):
+        case, seed, ctrl, values = items[i]
+        metrics = [float(result.metrics[m][j]) for m in METRIC_NAMES]
         # in the order of store_columns
-        rows.append((case, *(_cell(v) for v in values), ctrl, seed, str(result.status[i]),
-                     float(result.t_end[i]),
-                     *(None if not math.isfinite(v) else v for v in metrics)))
+        rows[i] = (case, *(_cell(v) for v in values), ctrl, seed, str(result.status[j]),
+                   float(result.t_end[j]),
+                   *(None if not math.isfinite(v) else v for v in metrics))
     return rows
 
 
@@ -121,8 +134,6 @@ def _load_kernels(spec, items, plugins):
     (seconds per kernel and worker on a cold cache); several missing kernels compile at the
     same time (:func:`~ftcanalysis.simulator.simulate`). A flight of ten steps of each
     controller on the chunk's first case: milliseconds once the kernels are cached."""
-    import dataclasses
-
     from ..controllers import load_plugins
 
     load_plugins(plugins)
