@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["FOLDER", "build", "write", "install", "manifest_key"]
+__all__ = ["FOLDER", "build", "write", "install", "manifest_key", "dispatchers"]
 
 #: Where the wheel carries the compiled kernels (absent in a source checkout).
 FOLDER = Path(__file__).resolve().parent / "compiled"
@@ -91,26 +91,40 @@ def install(dispatcher, folder=FOLDER):
     return True
 
 
-def _shipped():
-    """The dispatchers :func:`build` compiles: every built-in scenario's kernel under every
-    built-in controller, the plant's batch right-hand side and the time signal."""
-    import numpy as np
-
+def _runs():
+    """Every built-in scenario under every built-in controller: ``[(scenario, name), ...]``."""
     from .controllers import controller_names
-    from .timeline import _signal
-    from .kernel import build_kernel
-    from .model.dynamics import _rhs_batch, rhs
     from .scenarios import builtin_names, load_scenario
-    from .simulator import composition_of, simulate
 
     scenarios = [load_scenario(n) for n in builtin_names()]
-    controllers = controller_names()
-    runs = [(s, c) for s in scenarios for c in controllers]
+    return [(s, c) for s in scenarios for c in controller_names()]
+
+
+def dispatchers():
+    """The dispatchers the wheel ships compiled (not compiled by this call): the kernel of
+    every built-in scenario under every built-in controller, the plant's batch right-hand side
+    and the time signal."""
+    from .kernel import build_kernel
+    from .model.dynamics import _rhs_batch
+    from .simulator import composition_of
+    from .timeline import _signal
+
+    comps = dict.fromkeys(composition_of(s, c) for s, c in _runs())
+    return [build_kernel(comp) for comp in comps] + [_rhs_batch, _signal]
+
+
+def _shipped():
+    """:func:`dispatchers`, compiled."""
+    import numpy as np
+
+    from .model.dynamics import rhs
+    from .simulator import simulate
+
+    runs = _runs()
     # compiles what is missing at the same time, one process per core (simulator._precompile)
     simulate([s for s, _ in runs], [c for _, c in runs], traces=False)
     rhs(np.zeros((1, 12)), np.zeros((1, 4)))
-    comps = dict.fromkeys(composition_of(s, c) for s, c in runs)
-    return [build_kernel(comp) for comp in comps] + [_rhs_batch, _signal]
+    return dispatchers()
 
 
 def build(dest):

@@ -1,9 +1,10 @@
 """Shared helpers of the test suite.
 
-The suite runs with a cache folder of its own (``FTC_CACHE_DIR``, empty at the start, removed
-at the end) unless one is set: the tests see what a fresh install sees, not the compiled
-kernels and analyses that earlier runs on the machine left in the platform's cache folder (with
-those, one test took 2 s or 77 s depending on the machine's history).
+The suite runs with a cache folder of its own (``FTC_CACHE_DIR``, removed at the end) unless
+one is set: the tests see what a fresh install sees (the compiled kernels the installed wheel
+ships, :func:`pytest_sessionstart`), not the compiled kernels and analyses that earlier runs on
+the machine left in the platform's cache folder (with those, one test took 2 s or 77 s
+depending on the machine's history).
 """
 
 import os
@@ -19,6 +20,26 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from ftcanalysis.scenarios import load_scenario  # noqa: E402
+
+
+def pytest_sessionstart(session):
+    """Put the compiled kernels of the installed wheel into the suite's cache (a fresh install
+    has them): ``python -m pytest`` imports the package from the checkout, whose folder has no
+    compiled kernels, so every kernel would compile once more. Only a wheel built from these
+    very sources is used (its manifest's source hash: ``ftcanalysis._bundle``); the tests of
+    compiling and of the wheel use cache folders of their own."""
+    from importlib import metadata
+    from pathlib import Path
+
+    from ftcanalysis import _bundle
+
+    installed = [Path(d.locate_file("ftcanalysis/compiled")).resolve()
+                 for d in metadata.distributions(name="ftcanalysis")]
+    folders = [f for f in installed if f.is_dir() and f != _bundle.FOLDER]
+    if not folders:
+        return
+    for dispatcher in _bundle.dispatchers():
+        _bundle.install(dispatcher, folders[0])
 
 
 def pytest_unconfigure(config):
