@@ -12,7 +12,7 @@ import signal
 import threading
 
 __all__ = ["usable_cores", "can_fork", "die_with_parent", "stops_deferred", "start",
-           "map_shares", "calls"]
+           "start_shares", "map_shares", "calls"]
 
 #: The signals that stop a command (the CLI handles them in the parent only).
 _STOPS = {signal.SIGINT, signal.SIGTERM}
@@ -133,17 +133,29 @@ def calls(jobs):
     return [func(*args) for func, args in jobs]
 
 
-def map_shares(jobs, run=calls, workers=None):
-    """``run(jobs)``, the jobs dealt out round-robin in up to ``workers`` shares (default: the
-    usable cores), each share run by ``run`` in a forked process where :func:`can_fork`, else
-    all in this one. A forked process reads its jobs from the memory it shares with this one
-    (nothing is sent to it) and sends back their results; a share whose process failed is run
-    here. ``run`` must give one result per job, independent of how the jobs are split."""
+def start_shares(jobs, run=calls, workers=None):
+    """Start ``run(jobs)``, the jobs dealt out round-robin in up to ``workers`` shares (default:
+    the usable cores), each share run by ``run`` in a forked process where :func:`can_fork`.
+    Returns ``collect()``, which waits for them and returns the results in the order of
+    ``jobs``; where nothing is forked, ``collect()`` runs the jobs in this process. A forked
+    process reads its jobs from the memory it shares with this one (nothing is sent to it) and
+    sends back their results; a share whose process failed is run here. ``run`` must give one
+    result per job, independent of how the jobs are split."""
     workers = min(usable_cores() if workers is None else workers, len(jobs))
     if workers < 2 or not can_fork():
-        return run(jobs)
+        return lambda: run(jobs)
     shares = [jobs[w::workers] for w in range(workers)]
-    out = [None] * len(jobs)
-    for w, (share, done) in enumerate(zip(shares, start(run, shares)())):
-        out[w::workers] = run(share) if done is None else done
-    return out
+    finish = start(run, shares)
+
+    def collect():
+        out = [None] * len(jobs)
+        for w, (share, done) in enumerate(zip(shares, finish())):
+            out[w::workers] = run(share) if done is None else done
+        return out
+
+    return collect
+
+
+def map_shares(jobs, run=calls, workers=None):
+    """``run(jobs)`` in forked processes (:func:`start_shares`), waiting for them."""
+    return start_shares(jobs, run, workers)()

@@ -478,3 +478,26 @@ def test_bode_figures_drawn_part_by_part_are_the_figures_drawn_together():
     assert [len(p) for p in parts] == [1, 1, 1]
     assert [f for p in parts for f in p] == together
     assert bode_figures({**bode, "observer": {}}, margins, ("observer",)) == []
+
+
+def test_figures_drawn_on_reused_figures_are_the_figures_drawn_on_new_ones():
+    """A report's process draws its scenarios one after another on one ``FigurePool`` (the
+    axes and ticks of a figure made once): each scenario's SVGs are byte for byte the ones
+    drawn on new figures, whatever was drawn before on the same axes - other ranges,
+    divergences, an equal aspect, the rotor, wind and sensor figures' layouts."""
+    from ftcanalysis.report.plots import FigurePool, scenario_figures
+    from ftcanalysis.scenarios import load_scenario
+    from ftcanalysis.simulator import simulate
+
+    names = ["noisy-helix", "rotor-loss", "gusty-hover", "paper-fault-printed", "step-nominal",
+             "rotor-out", "paper-nominal"]
+    controllers = ["pid", "smc", "ndo-smc"]
+    scenarios = [load_scenario(n, ["duration=6"]) for n in names]
+    results = [simulate([s] * 3, controllers) for s in scenarios]
+    assert {str(st) for r in results for st in r.status} > {"ok"}    # some runs diverge
+    pool = FigurePool()
+    reused = [scenario_figures(s, r, pool=pool) for s, r in zip(scenarios, results)]
+    # made once: the path, two error figures, the inputs, the observer, rotors, wind, sensors
+    assert sum(len(v) for v in pool._free.values()) == 8 < sum(len(f) for f in reused)
+    for name, s, r, figs in zip(names, scenarios, results, reused):
+        assert figs == scenario_figures(s, r), name

@@ -10,8 +10,8 @@ import re
 
 import numpy as np
 
-__all__ = ["decimate", "to_svg", "scenario_figures", "bode_figures", "BODE_PARTS", "COLORS",
-           "STYLES", "color", "style"]
+__all__ = ["decimate", "to_svg", "FigurePool", "scenario_figures", "bode_figures", "BODE_PARTS",
+           "COLORS", "STYLES", "color", "style"]
 
 BINS = 400
 #: Okabe-Ito colours (safe for the common colour-vision deficiencies), with a line style each
@@ -84,6 +84,59 @@ def _figure(rows, cols=1, height=1.9, width=7.6, sharex=False):
     return fig, axes
 
 
+def _clear(fig):
+    """Remove what was drawn on ``fig``'s axes and undo what the figures here set on them
+    (labels, title, scales, aspect, fixed limits), keeping the axes and their ticks."""
+    for ax in fig.axes:
+        if ax.legend_ is not None:
+            ax.legend_.remove()
+        for artist in [*ax.lines, *ax.collections, *ax.patches, *ax.texts]:
+            artist.remove()
+        ax.set(title="", xlabel="", ylabel="")
+        if ax.get_xscale() != "linear":
+            ax.set_xscale("linear")
+        if ax.get_yscale() != "linear":
+            ax.set_yscale("linear")
+        ax.set_aspect("auto", adjustable="box")
+        ax.relim()
+        ax.set_autoscale_on(True)
+        ax.autoscale_view()
+
+
+class FigurePool:
+    """Figures drawn again instead of made anew.
+
+    A figure whose SVG has been made (:meth:`svg`) is cleared and handed out for the next
+    figure of the same layout (:meth:`figure`), so that its axes and their ticks, about a third
+    of a figure's drawing time, are made once for a report's scenarios. A figure drawn on a
+    reused one is byte for byte the figure drawn on a new one (``tests/test_report.py``). One
+    pool serves one process; a figure not yet turned into SVG is never handed out again.
+    """
+
+    def __init__(self):
+        self._free = {}          # layout -> [(fig, axes), ...]
+        self._busy = {}          # id(fig) -> (layout, fig, axes)
+
+    def figure(self, rows, cols=1, height=1.9, width=7.6, sharex=False):
+        """``(fig, axes)`` as :func:`_figure` makes them, reusing a free one of that layout."""
+        layout = (rows, cols, height, width, sharex)
+        free = self._free.get(layout)
+        if free:
+            fig, axes = free.pop()
+            _clear(fig)
+        else:
+            fig, axes = _figure(*layout)
+        self._busy[id(fig)] = (layout, fig, axes)
+        return fig, axes
+
+    def svg(self, fig):
+        """:func:`to_svg` of ``fig``, which then goes back to the pool."""
+        text = to_svg(fig)
+        layout, _, axes = self._busy.pop(id(fig))
+        self._free.setdefault(layout, []).append((fig, axes))
+        return text
+
+
 def to_svg(fig):
     """The figure as an ``<svg>`` element string (no XML prolog), byte-for-byte reproducible."""
     import matplotlib
@@ -148,25 +201,30 @@ _UNITS = {"x": "m/s²", "y": "m/s²", "z": "m/s²", "roll": "rad/s²", "pitch": 
           "yaw": "rad/s²"}
 
 
-def scenario_figures(scenario, result):
-    """Figures of one scenario under its controllers: list of ``(caption, svg)``."""
+def scenario_figures(scenario, result, pool=None):
+    """Figures of one scenario under its controllers: list of ``(caption, svg)``, drawn on the
+    figures of ``pool`` (a :class:`FigurePool`; default a new one)."""
     import matplotlib
 
+    pool = FigurePool() if pool is None else pool
     with matplotlib.rc_context(_RC):
-        return [(caption, to_svg(fig)) for caption, fig in scenario_plots(scenario, result)]
+        return [(caption, pool.svg(fig))
+                for caption, fig in scenario_plots(scenario, result, pool)]
 
 
-def scenario_plots(scenario, result):
-    """Figures of one scenario under its controllers: list of ``(caption, Figure)``."""
+def scenario_plots(scenario, result, pool=None):
+    """Figures of one scenario under its controllers: list of ``(caption, Figure)``, taken
+    from ``pool`` (a :class:`FigurePool`; default new figures)."""
     import matplotlib
 
+    pool = FigurePool() if pool is None else pool
     figs = []
     traces = [result.trace(i) for i in range(len(result))]
     names = result.controllers
     events = _events(scenario)
     note = _event_note(events)
     with matplotlib.rc_context(_RC):
-        fig, ax = _figure(1, 2, height=3.2)
+        fig, ax = pool.figure(1, 2, height=3.2)
         tr0 = traces[0]
         ax[0, 0].plot(tr0["x_ref"], tr0["y_ref"], color=COLORS["ref"], linewidth=0.8,
                       linestyle=":", label="reference")
@@ -184,7 +242,7 @@ def scenario_plots(scenario, result):
         figs.append(("Path against the reference (dotted; x marks where a run diverged)."
                      + note, fig))
 
-        fig, ax = _figure(3, sharex=True)
+        fig, ax = pool.figure(3, sharex=True)
         for r, ch in enumerate("xyz"):
             for i, tr in enumerate(traces):
                 _line(ax[r, 0], tr["t"], tr[f"{ch}_ref"] - tr[ch], **_kw(names[i]))
@@ -194,7 +252,7 @@ def scenario_plots(scenario, result):
         ax[2, 0].set(xlabel="t [s]")
         figs.append(("Position errors, reference minus position." + note, fig))
 
-        fig, ax = _figure(3, sharex=True)
+        fig, ax = pool.figure(3, sharex=True)
         for r, ch in enumerate(("roll", "pitch", "yaw")):
             for i, tr in enumerate(traces):
                 _line(ax[r, 0], tr["t"], tr[f"{ch}_cmd"] - tr[ch], **_kw(names[i]))
@@ -205,7 +263,7 @@ def scenario_plots(scenario, result):
         figs.append(("Attitude errors: commanded (filtered) attitude minus attitude." + note,
                      fig))
 
-        fig, ax = _figure(4, len(traces), height=1.6, sharex=True)
+        fig, ax = pool.figure(4, len(traces), height=1.6, sharex=True)
         units = ("N", "N m", "N m", "N m")
         for j, tr in enumerate(traces):
             c = color(names[j])
@@ -229,16 +287,16 @@ def scenario_plots(scenario, result):
                      "(u = ρ U + α f)." + note, fig))
 
         if "T1" in result.trace_names and scenario.vehicle.rotors.layout != "none":
-            figs.append(_rotor_figure(scenario, result, traces, names, events, note))
+            figs.append(_rotor_figure(pool, scenario, traces, names, events, note))
         if "wind_x" in result.trace_names and scenario.wind.on:
-            figs.append(_wind_figure(traces[0], events, note))
+            figs.append(_wind_figure(pool, traces[0], events, note))
         if "x_meas" in result.trace_names and scenario.sensors.on:
-            figs.append(_measured_figure(traces, names, events, note))
+            figs.append(_measured_figure(pool, traces, names, events, note))
 
         if "ndo-smc" in names:
             k = names.index("ndo-smc")
             tr = traces[k]
-            fig, ax = _figure(3, 2, height=1.6, sharex=True)
+            fig, ax = pool.figure(3, 2, height=1.6, sharex=True)
             for n, ch in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
                 a = ax[n % 3, n // 3]
                 tb, lo, hi, mean = _envelope(tr["t"], tr[f"D_{ch}"])
@@ -258,10 +316,10 @@ def scenario_plots(scenario, result):
     return figs
 
 
-def _rotor_figure(scenario, result, traces, names, events, note):
+def _rotor_figure(pool, scenario, traces, names, events, note):
     """Delivered rotor thrusts against the limits, one column per controller."""
     tmax = scenario.vehicle.rotors.thrust_max
-    fig, ax = _figure(4, len(traces), height=1.4, sharex=True)
+    fig, ax = pool.figure(4, len(traces), height=1.4, sharex=True)
     for j, tr in enumerate(traces):
         c = color(names[j])
         for r in range(4):
@@ -284,9 +342,9 @@ def _rotor_figure(scenario, result, traces, names, events, note):
             "red)." + note, fig)
 
 
-def _wind_figure(tr, events, note):
+def _wind_figure(pool, tr, events, note):
     """The wind velocity (the same for every controller: it does not depend on the flight)."""
-    fig, ax = _figure(3, sharex=True, height=1.4)
+    fig, ax = pool.figure(3, sharex=True, height=1.4)
     for r, ch in enumerate("xyz"):
         tb, lo, hi, mean = _envelope(tr["t"], tr[f"wind_{ch}"])
         ax[r, 0].fill_between(tb, lo, hi, color="#777777", alpha=0.3, linewidth=0,
@@ -300,9 +358,9 @@ def _wind_figure(tr, events, note):
             "through the linear drag, K W / m." + note, fig)
 
 
-def _measured_figure(traces, names, events, note):
+def _measured_figure(pool, traces, names, events, note):
     """What each controller read minus the true state, for position and attitude."""
-    fig, ax = _figure(3, 2, height=1.4, sharex=True)
+    fig, ax = pool.figure(3, 2, height=1.4, sharex=True)
     for n, ch in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
         a = ax[n % 3, n // 3]
         for i, tr in enumerate(traces):
@@ -346,28 +404,29 @@ BODE_PARTS = {"position": ("x", "y", "z"), "attitude": ("roll", "pitch", "yaw"),
               "observer": ()}
 
 
-def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS)):
+def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS), pool=None):
     """Bode plots of the loops and of the observers: list of ``(caption, svg)``.
 
     ``margins`` is the ``loops`` document of ``ftc linear`` of the same scenario; its
     crossovers give the margin markers. ``parts`` (names of :data:`BODE_PARTS`) chooses the
     figures, so that they can be drawn in separate processes; a part with nothing to show has
-    no figure.
+    no figure. ``pool``: the :class:`FigurePool` to draw on (default a new one).
     """
     import matplotlib
 
+    pool = FigurePool() if pool is None else pool
     figs = []
     margins = margins or {}
     with matplotlib.rc_context(_RC):
         loops = bode.get("loops", {})
         for title in parts:
             if title == "observer":
-                figs += _observer_figure(bode.get("observer", {}))
+                figs += _observer_figure(pool, bode.get("observer", {}))
                 continue
             channels = [c for c in BODE_PARTS[title] if c in loops]
             if not channels:
                 continue
-            fig, ax = _figure(2, len(channels), height=2.1, sharex=True)
+            fig, ax = pool.figure(2, len(channels), height=2.1, sharex=True)
             for j, ch in enumerate(channels):
                 for name, (w, mag, ph) in loops[ch].items():
                     ax[0, j].semilogx(w, mag, **_kw(name))
@@ -382,14 +441,14 @@ def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS)):
             figs.append((f"Loop transfer functions of the {title} channels, broken at the plant "
                          "input (switching terms dropped). Markers: phase margin (vertical bar "
                          "from −180° at the gain crossover) and gain margin (bar up to 0 dB at "
-                         "a phase crossover).", to_svg(fig)))
+                         "a phase crossover).", pool.svg(fig)))
     return figs
 
 
-def _observer_figure(obs):
+def _observer_figure(pool, obs):
     if not obs:
         return []
-    fig, ax = _figure(1, 1, height=2.6)
+    fig, ax = pool.figure(1, 1, height=2.6)
     for k, (name, (w, mag, _)) in enumerate(obs.items()):
         ax[0, 0].semilogx(w, mag, color=("#332288", "#117733")[k % 2],
                           linestyle=("-", "--")[k % 2], label=f"{name} observer")
@@ -399,4 +458,4 @@ def _observer_figure(obs):
     ax[0, 0].set(xlabel="ω [rad/s]", ylabel="|D̂ / D| [dB]", ylim=(-60, 5))
     ax[0, 0].legend(loc="best")
     return [("Observer: estimate over true disturbance (linearised, stable sign); "
-             "dotted: −3 dB.", to_svg(fig))]
+             "dotted: −3 dB.", pool.svg(fig))]

@@ -18,8 +18,8 @@ from .._config import to_toml
 from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
-from .._fork import calls, map_shares
-from .plots import BODE_PARTS, bode_figures, scenario_figures
+from .._fork import map_shares, start_shares
+from .plots import BODE_PARTS, FigurePool, bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
            "versions", "data_files", "draw_all"]
@@ -319,24 +319,33 @@ def versions():
 
 
 def _draw(jobs):
-    """The jobs drawn with the cyclic garbage collector off: matplotlib makes many short-lived
-    reference cycles, and each collection walks every object of the process (the analyses'
-    and the compiler's too), which cost a third of the drawing time."""
+    """The jobs drawn on one :class:`~ftcanalysis.report.plots.FigurePool` (each job's
+    function takes it as ``pool``), with the cyclic garbage collector off: matplotlib makes
+    many short-lived reference cycles, and each collection walks every object of the process
+    (the analyses' and the compiler's too), which cost a third of the drawing time."""
     enabled = gc.isenabled()
     gc.disable()
+    pool = FigurePool()
     try:
-        return calls(jobs)
+        return [func(*args, pool=pool) for func, args in jobs]
     finally:
         if enabled:
             gc.enable()
 
 
 def draw_all(jobs, workers=None):
-    """``[func(*args) for func, args in jobs]`` (figures), drawn in up to ``workers`` forked
-    processes (default: the usable cores; matplotlib is CPU-bound and holds the GIL) without
-    the cyclic garbage collector (:func:`ftcanalysis._fork.map_shares`). The SVGs do not depend
-    on the split."""
-    return map_shares(jobs, _draw, workers)
+    """Start drawing ``[func(*args, pool=...) for func, args in jobs]`` (figures) in up to
+    ``workers`` forked processes (default: the usable cores; matplotlib is CPU-bound and holds
+    the GIL), each on a figure pool of its own, without the cyclic garbage collector; with
+    ``workers=1`` they are drawn in this process when collected. Returns ``collect()``
+    (:func:`ftcanalysis._fork.start_shares`). The SVGs do not depend on the split.
+
+    matplotlib's figure and SVG modules (about 0.4 s to import) are imported here first, once
+    for the processes forked from this one."""
+    import matplotlib.backends.backend_svg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    return start_shares(jobs, _draw, workers)
 
 
 def _period(study, i):
@@ -374,15 +383,18 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     t0 = time.perf_counter()
     say("plotting")
     files = data_files(study)
-    drawn = reuse.figures([(scenario_figures, (s, study.results[i]))
-                           for i, s in enumerate(study.scenarios)], draw_all, use_cache)
-    study.complete()           # the linear analyses, computed meanwhile (run_study(wait=False))
+    # the scenarios' figures in forked processes; meanwhile the linear analyses end
+    # (run_study(wait=False)) and this process draws the Bode figures
+    scenario_figs = reuse.figures([(scenario_figures, (s, study.results[i]))
+                                   for i, s in enumerate(study.scenarios)], draw_all, use_cache)
+    study.complete()
     claims = findings.claims(study)
     margins = study.linear[0]["loops"] if study.linear else {}
-    # one job a figure, so that they are drawn side by side
     bode = [f for figs in reuse.figures([(bode_figures, (study.bode, margins, (part,)))
-                                         for part in BODE_PARTS], draw_all, use_cache)
+                                         for part in BODE_PARTS],
+                                        lambda jobs: draw_all(jobs, workers=1), use_cache)()
             for f in figs]
+    drawn = scenario_figs()
     sections = []
     for i, s in enumerate(study.scenarios):
         figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]

@@ -77,21 +77,27 @@ def _job_key(func, args):
             "inputs": digest(*parts)}
 
 
-def figures(jobs, draw, use_cache=True):
-    """``[func(*args) for func, args in jobs]`` (each a list of ``(caption, svg)``), reading
-    the figures of earlier reports where their inputs are the same and drawing the others with
-    ``draw(jobs)``."""
+def figures(jobs, start, use_cache=True):
+    """Start making ``[func(*args) for func, args in jobs]`` (each a list of ``(caption,
+    svg)``): the figures of earlier reports whose inputs are the same are read, and
+    ``start(missing_jobs)`` starts drawing the others and returns a ``collect()`` that gives
+    them. Returns a ``collect()`` that gives every job's figures (and caches the new ones)."""
     keys = [_job_key(func, args) for func, args in jobs] if use_cache else [None] * len(jobs)
     out = [load_json("figures", k, touch=True) if use_cache else None for k in keys]
     missing = [i for i, v in enumerate(out) if v is None]
-    for i, figs in zip(missing, draw([jobs[i] for i in missing]) if missing else []):
-        out[i] = figs
-        if use_cache:
-            store_json("figures", keys[i], [list(f) for f in figs])
-    folder = cache_dir("figures") if missing and use_cache else None
-    if folder is not None:
-        trim(folder, MAX_BYTES)
-    return [[tuple(f) for f in figs] for figs in out]
+    drawing = start([jobs[i] for i in missing]) if missing else list
+
+    def collect():
+        for i, figs in zip(missing, drawing()):
+            out[i] = figs
+            if use_cache:
+                store_json("figures", keys[i], [list(f) for f in figs])
+        folder = cache_dir("figures") if missing and use_cache else None
+        if folder is not None:
+            trim(folder, MAX_BYTES)
+        return [[tuple(f) for f in figs] for figs in out]
+
+    return collect
 
 
 def write_traces(result, i, path, use_cache=True):
