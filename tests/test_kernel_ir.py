@@ -7,8 +7,9 @@ array and step, on a counter both threads of a batch share (the per-run rows are
 array). Before this was mended they took 15-20 % of a batch's time (``perf``: ``NRT_incref`` and
 ``NRT_decref`` of ``apply_fault``, ``accumulate`` and ``diverged``).
 
-The test compiles kernels with an empty cache in a fresh interpreter (numba shows no IR of a
-kernel loaded from its cache), finds each one's time loop (the outermost natural loop around
+The test compiles kernels with an empty cache in fresh interpreters (numba shows no IR of a
+kernel loaded from its cache; two interpreters side by side, each with a cache of its own, each
+compiling some of the compositions), finds each one's time loop (the outermost natural loop around
 the call of the controller's step) and every function called from it, and counts the calls to
 ``NRT_incref`` / ``NRT_decref`` in them.
 """
@@ -26,6 +27,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _WORKER = r'''
 import json, re, sys
 sys.path.insert(0, sys.argv[1])
+chosen = json.loads(sys.argv[2])                  # indices into the compositions below
 from ftcanalysis import kernel
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import simulate
@@ -33,8 +35,9 @@ from simulate import STAGES                       # bench/simulate.py: every sta
 every_stage = STAGES["sensors"] + STAGES["rotors"] + STAGES["wind"]
 # one composition a call: a batch of several compiles them in forked processes, and numba then
 # loads them from its cache
-for overrides, name in (([], "pid"), ([], "smc"), ([], "ndo-smc"), (every_stage, "pid"),
-                        (every_stage, "ndo-smc")):
+compositions = (([], "pid"), ([], "smc"), ([], "ndo-smc"), (every_stage, "pid"),
+                (every_stage, "ndo-smc"))
+for overrides, name in (compositions[i] for i in chosen):
     simulate(load_scenario("paper-fault-accel", overrides + ["duration=0.01"]), name)
 out = {}
 for disp in kernel._KERNELS.values():
@@ -141,13 +144,31 @@ exit:
     assert loops == {"outer": {"outer", "inner", "latch"}, "inner": {"inner"}}
 
 
+#: The compositions of ``_WORKER`` each interpreter compiles (about the same compile time).
+_SHARES = ([2, 3], [0, 1, 4])
+
+
+def _compiled_modules(tmp_path):
+    """Composition label -> LLVM module text of the five kernels, compiled in two interpreters
+    side by side."""
+    procs = []
+    for k, share in enumerate(_SHARES):
+        env = dict(os.environ, FTC_CACHE_DIR=str(tmp_path / f"cache{k}"))
+        env.pop("NUMBA_CACHE_DIR", None)
+        procs.append(subprocess.Popen(
+            [sys.executable, "-c", _WORKER, os.path.join(ROOT, "bench"), json.dumps(share)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT))
+    modules = {}
+    for proc in procs:
+        out, err = proc.communicate()
+        assert proc.returncode == 0, err
+        modules.update(json.loads(out.strip().splitlines()[-1]))
+    return modules
+
+
 @pytest.mark.slow
 def test_no_reference_counting_in_the_time_loop_of_any_composition(tmp_path):
-    env = dict(os.environ, FTC_CACHE_DIR=str(tmp_path / "cache"))
-    env.pop("NUMBA_CACHE_DIR", None)
-    out = subprocess.run([sys.executable, "-c", _WORKER, os.path.join(ROOT, "bench")],
-                         env=env, capture_output=True, text=True, check=True, cwd=ROOT)
-    modules = json.loads(out.stdout.strip().splitlines()[-1])
+    modules = _compiled_modules(tmp_path)
     assert len(modules) == 5
     counting = []
     for label, module in modules.items():
