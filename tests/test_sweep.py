@@ -373,6 +373,30 @@ def test_progress_counts_runs_not_chunks(tmp_path):
     assert rows == run_chunk(spec.base, spec.axis_keys, items[::-1])[::-1]
 
 
+def test_a_process_sweep_compiles_first_only_the_kernels_the_cache_lacks(tmp_path,
+                                                                         monkeypatch):
+    """Before its workers start, a process sweep flies its controllers in its own process
+    only when numba's disk cache lacks one of their kernels (it then compiles them there, and
+    the workers load them); with every kernel cached it loads nothing (the workers do)."""
+    from ftcanalysis import simulator
+    from ftcanalysis.batch import run
+    from ftcanalysis.kernel import Composition, build_kernel
+    from ftcanalysis.scenarios import load_scenario
+
+    spec = load_sweep(write(tmp_path, SMALL.format(duration=0.2, n=2)))
+    items = [(c, s, ctrl, spec.cases[c]) for c, s, ctrl in spec.runs()]
+    flown = []
+    monkeypatch.setattr(run, "simulate", lambda scenarios, names, **kw: flown.append(names))
+    simulator.simulate([load_scenario("paper-fault-accel", ["duration=0.01"])] * 3,
+                       ["pid", "smc", "ndo-smc"])            # compiled or loaded here
+    run._load_kernels(spec, items, ())
+    assert flown == []
+    missing = build_kernel(Composition("smc"))
+    monkeypatch.setattr(simulator, "_needs_compiling", lambda kernel: kernel is missing)
+    run._load_kernels(spec, items, ())
+    assert flown == [["pid", "smc", "ndo-smc"]]
+
+
 def test_progress_lines_when_stderr_is_not_a_terminal_and_quiet(tmp_path):
     """Piped stderr gets plain progress lines (runs done, rate, time left) and a last line at
     100 %; -q gives none. The default chunk size makes at least 4 chunks per worker."""

@@ -129,16 +129,22 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
 
 
 def _load_kernels(spec, items, plugins):
-    """Compile (or load) the kernels of a chunk's compositions in this process before the
-    workers start, so that they load them from the disk cache instead of each compiling them
-    (seconds per kernel and worker on a cold cache); several missing kernels compile at the
-    same time (:func:`~ftcanalysis.simulator.simulate`). A flight of ten steps of each
-    controller on the chunk's first case: milliseconds once the kernels are cached."""
+    """Compile the kernels of a chunk's compositions that numba's disk cache lacks, in this
+    process before the workers start, so that they load them from the disk cache instead of
+    each compiling them (seconds per kernel and worker on a cold cache); several missing
+    kernels compile at the same time (:func:`~ftcanalysis.simulator.simulate`, a flight of ten
+    steps of each controller on the chunk's first case). When the cache has them all, nothing
+    is loaded here: the workers load them (about 0.2 s a kernel)."""
     from ..controllers import load_plugins
+    from ..kernel import build_kernel
+    from ..simulator import _needs_compiling, composition_of
 
     load_plugins(plugins)
     case, seed, _, values = items[0]
     scenario = build(Scenario, case_table(spec.base, spec.axis_keys, values, seed))
+    if not any(_needs_compiling(build_kernel(composition_of(scenario, name)))
+               for name in spec.controllers):
+        return
     short = dataclasses.replace(scenario, duration=10 * scenario.dt)
     simulate([short] * len(spec.controllers), list(spec.controllers), traces=False)
 
