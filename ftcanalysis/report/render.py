@@ -368,8 +368,8 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     """Render the study into ``out_dir``: ``index.html``, ``metrics.json`` and ``data/`` (each
     scenario as TOML, each run's traces as CSV). With ``use_cache`` the figures and trace files
     of an earlier report with the same inputs are reused (:mod:`ftcanalysis.report.reuse`).
-    A study of ``run_study(..., wait=False)`` is completed once its simulation's figures are
-    drawn.
+    A study of ``run_study(..., wait=False)`` is completed (its linear analyses waited for)
+    while forked processes draw its simulation's figures, before the Bode figures are drawn.
 
     Returns
     -------
