@@ -458,9 +458,9 @@ def test_the_reuse_caches_keep_the_most_recently_used_files(tmp_path):
 
 
 def test_bode_figures_drawn_part_by_part_are_the_figures_drawn_together():
-    """The report draws its three Bode figures as three jobs (side by side in forked
-    processes): each part's SVG is byte for byte the one a single call draws, in the same
-    order, and a part with nothing to show (no stable observer) has no figure."""
+    """Each part of the Bode figures drawn alone (on a figure pool of its own) is byte for
+    byte the figure one call draws (its attitude figure on the position figure's axes), in the
+    same order, and a part with nothing to show (no stable observer) has no figure."""
     import warnings
 
     from ftcanalysis.analysis.linear import linear_analysis

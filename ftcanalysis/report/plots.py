@@ -409,8 +409,8 @@ def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS), pool=None):
 
     ``margins`` is the ``loops`` document of ``ftc linear`` of the same scenario; its
     crossovers give the margin markers. ``parts`` (names of :data:`BODE_PARTS`) chooses the
-    figures, so that they can be drawn in separate processes; a part with nothing to show has
-    no figure. ``pool``: the :class:`FigurePool` to draw on (default a new one).
+    figures; a part with nothing to show has no figure. ``pool``: the :class:`FigurePool` to
+    draw on (default a new one).
     """
     import matplotlib
 

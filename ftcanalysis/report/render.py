@@ -19,7 +19,7 @@ from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .._fork import map_shares, start_shares
-from .plots import BODE_PARTS, FigurePool, bode_figures, scenario_figures
+from .plots import FigurePool, bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
            "versions", "data_files", "draw_all"]
@@ -390,10 +390,8 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     study.complete()
     claims = findings.claims(study)
     margins = study.linear[0]["loops"] if study.linear else {}
-    bode = [f for figs in reuse.figures([(bode_figures, (study.bode, margins, (part,)))
-                                         for part in BODE_PARTS],
-                                        lambda jobs: draw_all(jobs, workers=1), use_cache)()
-            for f in figs]
+    bode = reuse.figures([(bode_figures, (study.bode, margins))],
+                         lambda jobs: draw_all(jobs, workers=1), use_cache)()[0]
     drawn = scenario_figs()
     sections = []
     for i, s in enumerate(study.scenarios):
