@@ -289,10 +289,9 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                 for i in range(3):
                     d[i] -= dw[i]
                 lane_k[ln], lane_rows[ln] = k + 1, rows
-        # only the lanes up to the last busy one (the batch's last runs); not in a branch, where
-        # numba counted the references to w around the block's calls; busy as an int64, not
-        # the literal 0 of its first assignment (numba compiled the block for both)
-        rk4_block(w, np.int64(busy))
+        # every lane (an idle one holds finite numbers nothing reads); not in a branch, where
+        # numba counted the references to w around the block's call
+        rk4_block(w)
 '''
 
 _ACTUATE = {

@@ -1,13 +1,14 @@
 """The numeric right-hand side against the paper's equations worked out by hand."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 from ftcanalysis._jit import njit
-from ftcanalysis.model.block import (BLOCK, LANES, get_state, hold_inputs, load_vehicle,
-                                     put_disturbance, put_state, rk4_block)
+from ftcanalysis.model.block import (BLOCK, LANES, clear_lane, get_state, hold_inputs,
+                                     load_vehicle, put_disturbance, put_state, rk4_block)
 from ftcanalysis.model.dynamics import rhs
 from ftcanalysis.model.state import N_STATES, STATE_INDEX
 from ftcanalysis.params import PAPER_VEHICLE, VehicleParams
@@ -68,6 +69,8 @@ _ROWS, _B = BLOCK.size, BLOCK.at
 def _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, n_steps):
     """``n_steps`` RK4 steps of ``n_lanes`` lanes of a block, inputs and disturbances held."""
     w = np.zeros(_ROWS * LANES)
+    for j in range(LANES):
+        clear_lane(w, j)
     for j in range(n_lanes):
         put_state(w, j, x0[j])
         load_vehicle(w, j, veh[j], dt[j])
@@ -76,7 +79,7 @@ def _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, n_steps):
         put_disturbance(w, j, _B.dhalf_x, dh[j])
         put_disturbance(w, j, _B.dend_x, de[j])
     for _ in range(n_steps):
-        rk4_block(w, n_lanes)
+        rk4_block(w)
     out = np.empty((n_lanes, N_STATES))
     for j in range(n_lanes):
         get_state(w, j, out[j])
@@ -108,3 +111,23 @@ def test_the_block_rk4_is_the_classical_rk4_of_the_model(n_lanes):
         k4 = rhs(x + dt[:, None] * k3, u, de, vehicles)
         x = x + dt[:, None] / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     assert np.abs(got - x).max() <= 1e-13 * np.abs(x).max()
+
+
+def test_the_block_is_vector_code():
+    """Every arithmetic operation and every load and store of the block's RK4 step is on
+    vectors of lanes (LLVM vectorised each loop over the lanes): the loops' form keeps it so
+    (``ftcanalysis.model.block.rk4_block``'s docstring). With a run-time lane count, or a
+    loop LLVM unrolled before vectorising, this IR had scalar ``double`` operations (96 scalar
+    copies, 32 divisions, a final update of 384 scalar additions), and the block took about
+    twice as long (``bench/plant_lanes.py``)."""
+    x = np.zeros((1, N_STATES))
+    _block_steps(x, np.zeros((1, 4)), np.zeros((1, 6)), np.zeros((1, 6)), np.zeros((1, 6)),
+                 np.array([PAPER_VEHICLE.pack()]), np.array([1e-3]), 1, 1)
+    ir = rk4_block.inspect_llvm(rk4_block.signatures[0])
+    vector = {op: len(re.findall(rf"= {op} <\d+ x double>", ir)) for op in ("fadd", "fmul")}
+    assert min(vector.values()) > 100, vector
+    # (the stage's weight, a scalar of a constant table indexed by the stage, is loaded once
+    # and broadcast)
+    scalar = re.findall(r"= (?:fadd|fsub|fmul|fdiv) double |store double |"
+                        r"load double, ptr (?!%switch\.gep)", ir)
+    assert scalar == [], f"{len(scalar)} scalar operations, e.g. {scalar[:3]}"

@@ -19,7 +19,7 @@ from .._jit import njit
 from ..fastmath import sincos
 from ..layout import Layout
 from .dynamics import VEHICLE
-from .state import CHANNELS, N_STATES, STATE_NAMES
+from .state import CHANNELS, N_STATES, STATE, STATE_NAMES
 
 __all__ = ["LANES", "BLOCK", "load_vehicle", "hold_inputs", "put_state", "get_state",
            "put_disturbance", "clear_lane", "rk4_block"]
@@ -30,16 +30,16 @@ _STAGES = ("x", "xt", "k1", "k2", "k3", "k4")
 #: Rows of a block: the state, the stage state and the four slopes (``<row>_<state>``), the
 #: held inputs and their quotients by mass or inertia, the disturbances of the three RK4 times
 #: (``d_`` at t, ``dhalf_`` at t + dt/2, ``dend_`` at t + dt), the vehicle's mass, inertias and
-#: quotients, the time step, the sines and cosines of the stage state's angles.
+#: quotients, the time step and its sixth, the sines and cosines of the stage state's angles.
 BLOCK = Layout([f"{s}_{n}" for s in _STAGES for n in STATE_NAMES]
                + [f"u{i}" for i in range(1, 5)]
                + ["accel", "torque_roll", "torque_pitch", "torque_yaw"]
                + [f"{p}_{c}" for p in ("d", "dhalf", "dend") for c in CHANNELS]
                + ["mass", "Ix", "Iy", "Iz"]
                + ["drag_vx", "drag_vy", "drag_vz", "g", "gyro_roll", "damp_roll", "gyro_pitch",
-                  "damp_pitch", "gyro_yaw", "damp_yaw", "dt"]
+                  "damp_pitch", "gyro_yaw", "damp_yaw", "dt", "dt6"]
                + [f"{f}_{a}" for f in ("sin", "cos") for a in ("roll", "pitch", "yaw")])
-_B, _V = BLOCK.at, VEHICLE.at
+_B, _V, _S = BLOCK.at, VEHICLE.at, STATE.at
 _N_ROWS = BLOCK.size
 _L = LANES
 
@@ -60,13 +60,17 @@ def load_vehicle(w, j, veh, dt):
     w[_B.gyro_yaw * _L + j] = (ix - iy) / iz
     w[_B.damp_yaw * _L + j] = veh[_V.K6] / iz
     w[_B.dt * _L + j] = dt
+    w[_B.dt6 * _L + j] = dt / 6.0
 
 
 @njit(inline="always")
 def hold_inputs(w, j, u):
-    """Lane ``j``'s applied inputs ``u`` (N, N*m) for the step."""
-    for i in range(4):
+    """Lane ``j``'s applied inputs ``u`` (N, N*m) for the step, and their quotients by the mass
+    and the inertias (here, in the lanes' scalar part: in the block, a loop of divisions small
+    enough for LLVM to unroll before it vectorises stayed scalar code)."""
+    for i in range(4):          # u1 / mass, u2 / Ix, ...: the rows are in the same order
         w[(_B.u1 + i) * _L + j] = u[i]
+        w[(_B.accel + i) * _L + j] = u[i] / w[(_B.mass + i) * _L + j]
 
 
 @njit(inline="always")
@@ -92,32 +96,26 @@ def put_disturbance(w, j, row, d):
 
 
 @njit(inline="always")
-def _sincos(w, n):
-    """The ``sin_`` and ``cos_`` rows of the stage state's angles, lanes ``0..n-1`` (inlined
-    once: the four stages are one loop, see :func:`rk4_block`)."""
-    for a in range(3):          # the three angles' rows are adjacent, in each group
-        for j in range(n):
+def _rhs(w, src, dst, dist):
+    """Slopes of every lane at the state of the rows from ``src`` (``x_`` or ``xt_``) into the
+    rows from ``dst``, with the disturbances of the rows from ``dist`` (the arithmetic of
+    ``plant_rhs``)."""
+    for j in range(_L):         # the sines and cosines of the three angles' rows
+        for a in range(3):
             w[(_B.sin_roll + a) * _L + j], w[(_B.cos_roll + a) * _L + j] = sincos(
-                w[(_B.xt_roll + a) * _L + j])
-
-
-@njit(inline="always")
-def _rhs(w, n, dst, dist):
-    """Slopes of lanes ``0..n-1`` at the stage state (``xt_`` rows) into the rows from ``dst``,
-    with the disturbances of the rows from ``dist`` (the arithmetic of ``plant_rhs``)."""
-    _sincos(w, n)
-    for j in range(n):
+                w[(src + _S.roll + a) * _L + j])
+    for j in range(_L):
         sph, cph = w[_B.sin_roll * _L + j], w[_B.cos_roll * _L + j]
         sth, cth = w[_B.sin_pitch * _L + j], w[_B.cos_pitch * _L + j]
         sps, cps = w[_B.sin_yaw * _L + j], w[_B.cos_yaw * _L + j]
-        p, q = w[_B.xt_roll_rate * _L + j], w[_B.xt_pitch_rate * _L + j]
-        r = w[_B.xt_yaw_rate * _L + j]
+        p, q = w[(src + _S.roll_rate) * _L + j], w[(src + _S.pitch_rate) * _L + j]
+        r = w[(src + _S.yaw_rate) * _L + j]
         a = w[_B.accel * _L + j]
-        w[(dst + 6) * _L + j] = (w[_B.drag_vx * _L + j] * w[_B.xt_vx * _L + j]
+        w[(dst + 6) * _L + j] = (w[_B.drag_vx * _L + j] * w[(src + _S.vx) * _L + j]
                                  + (a * (cph * sth * cps + sph * sps) + w[dist * _L + j]))
-        w[(dst + 7) * _L + j] = (w[_B.drag_vy * _L + j] * w[_B.xt_vy * _L + j]
+        w[(dst + 7) * _L + j] = (w[_B.drag_vy * _L + j] * w[(src + _S.vy) * _L + j]
                                  + (a * (cph * sth * sps - sph * cps) + w[(dist + 1) * _L + j]))
-        w[(dst + 8) * _L + j] = ((w[_B.drag_vz * _L + j] * w[_B.xt_vz * _L + j]
+        w[(dst + 8) * _L + j] = ((w[_B.drag_vz * _L + j] * w[(src + _S.vz) * _L + j]
                                   - w[_B.g * _L + j])
                                  + (a * cph * cth + w[(dist + 2) * _L + j]))
         w[(dst + 9) * _L + j] = ((w[_B.gyro_roll * _L + j] * q * r - w[_B.damp_roll * _L + j] * p)
@@ -128,43 +126,54 @@ def _rhs(w, n, dst, dist):
         w[(dst + 11) * _L + j] = ((w[_B.gyro_yaw * _L + j] * p * q - w[_B.damp_yaw * _L + j] * r)
                                   + (w[_B.torque_yaw * _L + j] + w[(dist + 5) * _L + j]))
         for i in range(6):
-            w[(dst + i) * _L + j] = w[(_B.xt_vx + i) * _L + j]
+            w[(dst + i) * _L + j] = w[(src + _S.vx + i) * _L + j]
 
 
 @njit(inline="always")
-def _stage(w, n, weight, k):
-    """``xt = x + weight * dt * k`` for lanes ``0..n-1``."""
-    for i in range(N_STATES):
-        for j in range(n):
-            w[(_B.xt_x + i) * _L + j] = (w[(_B.x_x + i) * _L + j]
-                                         + weight * w[_B.dt * _L + j] * w[(k + i) * _L + j])
+def _stage(w, weight, k):
+    """``xt = x + weight * dt * k`` for every lane."""
+    for j in range(_L):
+        h = weight * w[_B.dt * _L + j]
+        for i in range(N_STATES):
+            w[(_B.xt_x + i) * _L + j] = w[(_B.x_x + i) * _L + j] + h * w[(k + i) * _L + j]
 
 
 #: The four RK4 stages: the rows of their slopes and disturbances, the weight of the next
 #: stage state (the fourth's, zero, is never read: the next step starts from its state).
 _SLOPES = (_B.k1_x, _B.k2_x, _B.k3_x, _B.k4_x)
+#: The state each stage's slopes are taken at (the first's is the state itself: no copy).
+_SOURCES = (_B.x_x, _B.xt_x, _B.xt_x, _B.xt_x)
 _TIMES = (_B.d_x, _B.dhalf_x, _B.dhalf_x, _B.dend_x)
 _WEIGHTS = (0.5, 0.5, 1.0, 0.0)
+#: The states of each loop of the final update (two loops of six: one of twelve, with its five
+#: rows read a state, had too many dependences for LLVM's loop vectoriser, which left it
+#: unrolled scalar code).
+_HALF = N_STATES // 2
 
 
 @njit(internal=True)
-def rk4_block(w, n):
-    """One RK4 step of lanes ``0..n-1`` (the kernels pass the last busy lane + 1, so that a
-    batch's last runs do not pay for idle lanes): the state rows advance by ``dt`` with the
-    held inputs and the disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_``
-    holds F(t, x) after."""
-    for i in range(4 * _L):      # u1 / mass, u2 / Ix, ...: the rows are in the same order
-        w[_B.accel * _L + i] = w[_B.u1 * _L + i] / w[_B.mass * _L + i]
-    for i in range(N_STATES * _L):
-        w[_B.xt_x * _L + i] = w[_B.x_x * _L + i]
+def rk4_block(w):
+    """One RK4 step of every lane: the state rows advance by ``dt`` with the held inputs and
+    the disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x) after.
+
+    Every loop runs over all :data:`LANES` lanes, outermost, with the rows inside: LLVM
+    vectorises a loop over the lanes only when it knows its trip count (with a run-time count
+    of at most eight it ran the loops' scalar remainders) and only before it unrolls the loop
+    (numba leaves LLVM's SLP vectoriser off, so a loop unrolled first stays scalar code). An
+    idle lane (:func:`clear_lane`) costs what a busy one does, which in vector code is nothing
+    more.
+    """
     for s in range(4):      # one inlined copy of the slopes' code, not four
-        _rhs(w, n, _SLOPES[s], _TIMES[s])
-        _stage(w, n, _WEIGHTS[s], _SLOPES[s])
-    for i in range(N_STATES):
-        for j in range(n):
-            w[(_B.x_x + i) * _L + j] += w[_B.dt * _L + j] / 6.0 * (
-                w[(_B.k1_x + i) * _L + j] + 2.0 * w[(_B.k2_x + i) * _L + j]
-                + 2.0 * w[(_B.k3_x + i) * _L + j] + w[(_B.k4_x + i) * _L + j])
+        _rhs(w, _SOURCES[s], _SLOPES[s], _TIMES[s])
+        _stage(w, _WEIGHTS[s], _SLOPES[s])
+    for half in range(2):
+        for j in range(_L):
+            h = w[_B.dt6 * _L + j]
+            for i0 in range(_HALF):
+                i = half * _HALF + i0
+                w[(_B.x_x + i) * _L + j] += h * (
+                    w[(_B.k1_x + i) * _L + j] + 2.0 * w[(_B.k2_x + i) * _L + j]
+                    + 2.0 * w[(_B.k3_x + i) * _L + j] + w[(_B.k4_x + i) * _L + j])
 
 
 @njit(inline="always")
