@@ -38,7 +38,7 @@ def lanes(x0, u, d, veh, n_steps, dt):
             for row in (_B.d_x, _B.dhalf_x, _B.dend_x):
                 put_disturbance(w, j, row, d[r])
         for _ in range(n_steps):
-            rk4_block(w)
+            rk4_block(w, np.int64(LANES))
         for j in range(LANES):
             get_state(w, j, out[b * LANES + j])
     return out

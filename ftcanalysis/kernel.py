@@ -289,9 +289,11 @@ def run_batch(x0, veh_runs, fp_runs, tp_runs, p_runs, table_runs, lim_runs, dt_r
                 for i in range(3):
                     d[i] -= dw[i]
                 lane_k[ln], lane_rows[ln] = k + 1, rows
-        # every lane (an idle one holds finite numbers nothing reads); not in a branch, where
-        # numba counted the references to w around the block's call
-        rk4_block(w)
+        # the lanes up to the last busy one, in a half or all of them (an idle lane holds
+        # finite numbers nothing reads); not in a branch, where numba counted the references
+        # to w around the block's call; busy as an int64, not the literal 0 of its first
+        # assignment (numba compiled the block for both)
+        rk4_block(w, np.int64(busy))
 '''
 
 _ACTUATE = {

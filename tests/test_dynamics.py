@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ftcanalysis._jit import njit
-from ftcanalysis.model.block import (BLOCK, LANES, clear_lane, get_state, hold_inputs,
+from ftcanalysis.model.block import (BLOCK, LANES, _rk4, clear_lane, get_state, hold_inputs,
                                      load_vehicle, put_disturbance, put_state, rk4_block)
 from ftcanalysis.model.dynamics import rhs
 from ftcanalysis.model.state import N_STATES, STATE_INDEX
@@ -79,7 +79,7 @@ def _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, n_steps):
         put_disturbance(w, j, _B.dhalf_x, dh[j])
         put_disturbance(w, j, _B.dend_x, de[j])
     for _ in range(n_steps):
-        rk4_block(w)
+        rk4_block(w, np.int64(n_lanes))
     out = np.empty((n_lanes, N_STATES))
     for j in range(n_lanes):
         get_state(w, j, out[j])
@@ -113,17 +113,25 @@ def test_the_block_rk4_is_the_classical_rk4_of_the_model(n_lanes):
     assert np.abs(got - x).max() <= 1e-13 * np.abs(x).max()
 
 
+@njit
+def _full_block_step(w):
+    """The block's step of every lane (``rk4_block`` for more than half of them)."""
+    _rk4(w, LANES)
+
+
 def test_the_block_is_vector_code():
-    """Every arithmetic operation and every load and store of the block's RK4 step is on
-    vectors of lanes (LLVM vectorised each loop over the lanes): the loops' form keeps it so
-    (``ftcanalysis.model.block.rk4_block``'s docstring). With a run-time lane count, or a
-    loop LLVM unrolled before vectorising, this IR had scalar ``double`` operations (96 scalar
-    copies, 32 divisions, a final update of 384 scalar additions), and the block took about
-    twice as long (``bench/plant_lanes.py``)."""
-    x = np.zeros((1, N_STATES))
-    _block_steps(x, np.zeros((1, 4)), np.zeros((1, 6)), np.zeros((1, 6)), np.zeros((1, 6)),
-                 np.array([PAPER_VEHICLE.pack()]), np.array([1e-3]), 1, 1)
-    ir = rk4_block.inspect_llvm(rk4_block.signatures[0])
+    """Every arithmetic operation and every load and store of the block's RK4 step of all its
+    lanes is on vectors of lanes (LLVM vectorised each loop over the lanes): the loops' form
+    keeps it so (``ftcanalysis.model.block.rk4_block``'s docstring). With a run-time lane
+    count, or a loop LLVM unrolled before vectorising, this IR had scalar ``double``
+    operations (96 scalar copies, 32 divisions, a final update of 384 scalar additions), and
+    the block took about twice as long (``bench/plant_lanes.py``). (The step of half the lanes,
+    for a single run, has loops of four that LLVM unrolls; some of it is scalar.)"""
+    w = np.zeros(_ROWS * LANES)
+    for j in range(LANES):
+        clear_lane(w, j)
+    _full_block_step(w)
+    ir = _full_block_step.inspect_llvm(_full_block_step.signatures[0])
     vector = {op: len(re.findall(rf"= {op} <\d+ x double>", ir)) for op in ("fadd", "fmul")}
     assert min(vector.values()) > 100, vector
     # (the stage's weight, a scalar of a constant table indexed by the stage, is loaded once

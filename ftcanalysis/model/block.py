@@ -96,15 +96,15 @@ def put_disturbance(w, j, row, d):
 
 
 @njit(inline="always")
-def _rhs(w, src, dst, dist):
-    """Slopes of every lane at the state of the rows from ``src`` (``x_`` or ``xt_``) into the
-    rows from ``dst``, with the disturbances of the rows from ``dist`` (the arithmetic of
-    ``plant_rhs``)."""
-    for j in range(_L):         # the sines and cosines of the three angles' rows
+def _rhs(w, lanes, src, dst, dist):
+    """Slopes of lanes ``0..lanes-1`` at the state of the rows from ``src`` (``x_`` or
+    ``xt_``) into the rows from ``dst``, with the disturbances of the rows from ``dist`` (the
+    arithmetic of ``plant_rhs``)."""
+    for j in range(lanes):      # the sines and cosines of the three angles' rows
         for a in range(3):
             w[(_B.sin_roll + a) * _L + j], w[(_B.cos_roll + a) * _L + j] = sincos(
                 w[(src + _S.roll + a) * _L + j])
-    for j in range(_L):
+    for j in range(lanes):
         sph, cph = w[_B.sin_roll * _L + j], w[_B.cos_roll * _L + j]
         sth, cth = w[_B.sin_pitch * _L + j], w[_B.cos_pitch * _L + j]
         sps, cps = w[_B.sin_yaw * _L + j], w[_B.cos_yaw * _L + j]
@@ -130,9 +130,9 @@ def _rhs(w, src, dst, dist):
 
 
 @njit(inline="always")
-def _stage(w, weight, k):
-    """``xt = x + weight * dt * k`` for every lane."""
-    for j in range(_L):
+def _stage(w, lanes, weight, k):
+    """``xt = x + weight * dt * k`` for lanes ``0..lanes-1``."""
+    for j in range(lanes):
         h = weight * w[_B.dt * _L + j]
         for i in range(N_STATES):
             w[(_B.xt_x + i) * _L + j] = w[(_B.x_x + i) * _L + j] + h * w[(k + i) * _L + j]
@@ -151,29 +151,40 @@ _WEIGHTS = (0.5, 0.5, 1.0, 0.0)
 _HALF = N_STATES // 2
 
 
-@njit(internal=True)
-def rk4_block(w):
-    """One RK4 step of every lane: the state rows advance by ``dt`` with the held inputs and
-    the disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x) after.
-
-    Every loop runs over all :data:`LANES` lanes, outermost, with the rows inside: LLVM
-    vectorises a loop over the lanes only when it knows its trip count (with a run-time count
-    of at most eight it ran the loops' scalar remainders) and only before it unrolls the loop
-    (numba leaves LLVM's SLP vectoriser off, so a loop unrolled first stays scalar code). An
-    idle lane (:func:`clear_lane`) costs what a busy one does, which in vector code is nothing
-    more.
-    """
+@njit(inline="always")
+def _rk4(w, lanes):
+    """One RK4 step of lanes ``0..lanes-1`` (``lanes`` a constant: see :func:`rk4_block`)."""
     for s in range(4):      # one inlined copy of the slopes' code, not four
-        _rhs(w, _SOURCES[s], _SLOPES[s], _TIMES[s])
-        _stage(w, _WEIGHTS[s], _SLOPES[s])
+        _rhs(w, lanes, _SOURCES[s], _SLOPES[s], _TIMES[s])
+        _stage(w, lanes, _WEIGHTS[s], _SLOPES[s])
     for half in range(2):
-        for j in range(_L):
+        for j in range(lanes):
             h = w[_B.dt6 * _L + j]
             for i0 in range(_HALF):
                 i = half * _HALF + i0
                 w[(_B.x_x + i) * _L + j] += h * (
                     w[(_B.k1_x + i) * _L + j] + 2.0 * w[(_B.k2_x + i) * _L + j]
                     + 2.0 * w[(_B.k3_x + i) * _L + j] + w[(_B.k4_x + i) * _L + j])
+
+
+@njit(internal=True)
+def rk4_block(w, n):
+    """One RK4 step of lanes ``0..n-1``: the state rows advance by ``dt`` with the held inputs
+    and the disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x)
+    after.
+
+    The step computes the first half of the lanes when ``n`` is at most half of them (a single
+    run, a batch's last runs), else every lane, each with loops over a constant number of lanes,
+    outermost, the rows inside: LLVM vectorises a loop over the lanes only when it knows its
+    trip count (with the run-time count ``n``, at most eight, it ran the loops' scalar
+    remainders) and only if it has not unrolled the loop first (numba leaves LLVM's SLP
+    vectoriser off, so a loop unrolled first stays scalar code). An idle lane
+    (:func:`clear_lane`) costs what a busy one does, which in vector code is nothing more.
+    """
+    if n > _L // 2:
+        _rk4(w, _L)
+    else:
+        _rk4(w, _L // 2)
 
 
 @njit(inline="always")
