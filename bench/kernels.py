@@ -8,7 +8,14 @@ three built-in controllers in one batch (what ``ftc report`` compiles). The othe
 checked out with ``git worktree`` into a temporary folder (default: the last commit before the
 component contract, the kernel that held every controller behind an integer code).
 
-Usage: ``python bench/kernels.py [--against REV] [--sizes 1,100,1000,10000] [--rounds 3]``
+With ``--paired`` the two trees' throughputs are measured at the same time instead, each in a
+process of its own on one thread (``NUMBA_NUM_THREADS=1``), one per core: on a machine whose
+speed drifts within minutes both then see the same drift (on the 2-core machine of the
+README two single-thread processes ran 388 and 419 ns a step together against 382 and 390
+alone).
+
+Usage: ``python bench/kernels.py [--against REV] [--sizes 1,100,1000,10000] [--rounds 3]
+[--paired]``
 """
 
 import argparse
@@ -54,13 +61,36 @@ else:
 '''
 
 
-def _run(tree, task, arg, controller, cache):
+def _start(tree, task, arg, controller, cache, threads=None):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["FTC_CACHE_DIR"] = cache
-    out = subprocess.run([sys.executable, "-c", _WORKER, str(tree), task, arg, controller],
-                         env=env, capture_output=True, text=True, check=True,
-                         cwd=tempfile.gettempdir())
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    if threads is not None:
+        env["NUMBA_NUM_THREADS"] = str(threads)
+    return subprocess.Popen([sys.executable, "-c", _WORKER, str(tree), task, arg, controller],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tempfile.gettempdir())
+
+
+def _result(proc):
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"worker failed:\n{err[-2000:]}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _run(tree, task, arg, controller, cache):
+    return _result(_start(tree, task, arg, controller, cache))
+
+
+def _rates(trees, caches, n, duration, controller, paired):
+    """One round's throughput of each tree: one after the other (all threads), or with
+    ``paired`` at the same time on one thread each."""
+    if not paired:
+        return {label: _run(tree, "throughput", f"{n}:{duration}", controller,
+                            caches[label])["rate"] for label, tree in trees.items()}
+    procs = {label: _start(tree, "throughput", f"{n}:{duration}", controller, caches[label], 1)
+             for label, tree in trees.items()}
+    return {label: _result(p)["rate"] for label, p in procs.items()}
 
 
 def main():
@@ -71,20 +101,25 @@ def main():
                     help="flight duration (s) for n >= 1000 (throughput does not depend on it)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--controller", default="ndo-smc")
+    ap.add_argument("--paired", action="store_true",
+                    help="measure the two trees at the same time, one thread each")
     args = ap.parse_args()
     with checkout(args.against, "ftc-bench-kernels-") as (work, old):
         trees = {"this tree": ROOT, args.against[:10]: old}
         caches = {label: str(work / f"cache-{k}") for k, label in enumerate(trees)}
+        for label in trees:              # compile or load each tree's kernel first
+            _run(trees[label], "throughput", "1:0.1", args.controller, caches[label])
+        how = ("rounds with the two trees at the same time, one thread each" if args.paired
+               else "alternating rounds")
         print(f"{args.controller} on paper-fault-accel, dt = 1 ms; best of {args.rounds} "
-              "alternating rounds, scenario-steps per second")
+              f"{how}, scenario-steps per second")
         print(f"{'n':>7}  " + "  ".join(f"{label:>14}" for label in trees) + "     ratio")
         for n in (int(v) for v in args.sizes.split(",")):
             duration = 40.0 if n < 1000 else args.batch_duration
             best = {label: 0.0 for label in trees}
             for _ in range(args.rounds):
-                for label, tree in trees.items():
-                    rate = _run(tree, "throughput", f"{n}:{duration}", args.controller,
-                                caches[label])["rate"]
+                for label, rate in _rates(trees, caches, n, duration, args.controller,
+                                          args.paired).items():
                     best[label] = max(best[label], rate)
             a, b = best.values()
             print(f"{n:>7}  " + "  ".join(f"{v:>14,.0f}" for v in best.values())
