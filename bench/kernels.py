@@ -107,8 +107,9 @@ def main():
     with checkout(args.against, "ftc-bench-kernels-") as (work, old):
         trees = {"this tree": ROOT, args.against[:10]: old}
         caches = {label: str(work / f"cache-{k}") for k, label in enumerate(trees)}
-        for label in trees:              # compile or load each tree's kernel first
-            _run(trees[label], "throughput", "1:0.1", args.controller, caches[label])
+        if args.paired:    # compiled first, so that one tree's compile never overlaps a timing
+            for label in trees:
+                _run(trees[label], "throughput", "1:0.1", args.controller, caches[label])
         how = ("rounds with the two trees at the same time, one thread each" if args.paired
                else "alternating rounds")
         print(f"{args.controller} on paper-fault-accel, dt = 1 ms; best of {args.rounds} "
