@@ -130,8 +130,8 @@ def _shipped():
 def build(dest):
     """Compile the shipped kernels and put numba's files for them in ``dest`` (:func:`write`).
 
-    Run in a process of its own (``python -m ftcanalysis._bundle DEST``, as the wheel's build
-    step does): the cache folders are set for the process before anything compiles.
+    Run in a process of its own on the package being built (``python -m ftcanalysis._bundle
+    DEST``, as the wheel's build step does), so that what compiles is that package's code.
     """
     return write(dest, _shipped())
 
@@ -157,15 +157,16 @@ def write(dest, dispatchers):
 
 
 def main(argv=None):
-    """``python -m ftcanalysis._bundle DEST``: :func:`build` in a private cache folder."""
+    """``python -m ftcanalysis._bundle DEST``: :func:`build` in the cache folders the package
+    uses when it runs (:mod:`ftcanalysis._cache`: ``$FTC_CACHE_DIR`` or the platform's, else a
+    temporary one), so that a build of sources compiled before on the machine loads their
+    kernels instead of compiling them (numba checks each entry as it does at run time), and a
+    build leaves the kernels it compiled in the cache."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
         print("usage: python -m ftcanalysis._bundle DEST", file=sys.stderr)
         return 2
-    with tempfile.TemporaryDirectory(prefix="ftcanalysis-bundle-") as cache:
-        os.environ["FTC_CACHE_DIR"] = cache
-        os.environ.pop("NUMBA_CACHE_DIR", None)
-        doc = build(argv[0])
+    doc = build(argv[0])
     print(f"ftcanalysis: shipped {len(doc['files'])} compiled kernels in {argv[0]}")
     return 0
 

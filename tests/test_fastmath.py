@@ -14,7 +14,7 @@ from ftcanalysis._jit import njit
 from ftcanalysis.controllers import controller_names
 from ftcanalysis.fastmath import STRICT, sincos, tanh_inplace
 from ftcanalysis.scenarios import builtin_names, load_scenario
-from ftcanalysis.simulator import simulate
+from ftcanalysis.simulator import composition_of, simulate
 
 pytestmark = pytest.mark.skipif(STRICT, reason="compares the vectorised functions with libm's")
 
@@ -116,10 +116,14 @@ assert STRICT
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import simulate
 runs = json.loads(sys.argv[1])
+from ftcanalysis.kernel import _KERNELS
 r = simulate([load_scenario(s) for s, _ in runs], [c for _, c in runs], traces=True,
              trace_every=50)
+stats = [k.stats for k in _KERNELS.values()]
 np.savez(sys.argv[2], status=np.asarray(r.status, dtype=str), t_end=r.t_end,
-         traces=r.traces, **{f"metric/{k}": v for k, v in r.metrics.items()})
+         traces=r.traces, hits=[sum(s.cache_hits.values()) for s in stats],
+         misses=[sum(s.cache_misses.values()) for s in stats],
+         **{f"metric/{k}": v for k, v in r.metrics.items()})
 """
 
 
@@ -138,12 +142,20 @@ def test_the_kernels_equal_the_strict_kernels_on_every_builtin_scenario_and_cont
     9.0e-8 relative (1.0e-15 rad and 2.4e-9 N m; measured when this test was written). The
     traces allow 1e-12 (m, rad, m/s^2, N, ...) besides: the lumped disturbances ``D_*`` of the
     runs without disturbances are rounding residues of about 1e-14 around zero.
+
+    The strict kernels, missing from the empty cache, compile at the same time in forked
+    processes that fill numba's disk cache (``simulator._precompile``): the batch itself loads
+    every one (a cache hit each, no miss).
     """
     runs = [(s, c) for s in builtin_names() for c in controller_names()]
     env = {**os.environ, "FTC_STRICT_MATH": "1", "FTC_CACHE_DIR": str(tmp_path / "cache")}
     subprocess.run([sys.executable, "-c", _STRICT_RUN, json.dumps(runs),
                     str(tmp_path / "strict.npz")], env=env, check=True, timeout=1200)
     strict = np.load(tmp_path / "strict.npz")
+    kernels = {composition_of(load_scenario(s), c) for s, c in runs}
+    assert len(kernels) > 2
+    assert list(strict["hits"]) == [1] * len(kernels) and list(strict["misses"]) == [0] * len(
+        kernels)
     fast = simulate([load_scenario(s) for s, _ in runs], [c for _, c in runs], traces=True,
                     trace_every=50)
     assert list(fast.status) == list(strict["status"])

@@ -271,7 +271,8 @@ def test_killed_report_leaves_the_previous_page_or_a_complete_one(tmp_path):
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     """The package's wheel, built as ``pip install .`` builds it, and installed into a folder:
-    ``(wheel file, folder)``."""
+    ``(wheel file, folder)``. The build compiles in the suite's cache folder, which holds the
+    installed wheel's kernels (``conftest.py``): it loads them from there."""
     tmp = tmp_path_factory.mktemp("wheel")
     dist = tmp / "dist"
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",

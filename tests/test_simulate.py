@@ -193,41 +193,6 @@ def test_step_response_metrics_equal_python_control_step_info(controller):
         assert m["overshoot_percent"][ch] == pytest.approx(info["Overshoot"], rel=1e-9)
 
 
-_COLD_BATCH = r"""
-import json
-from ftcanalysis.kernel import Composition, build_kernel
-from ftcanalysis.scenarios import load_scenario
-from ftcanalysis.simulator import simulate
-names = ["pid", "smc", "ndo-smc"]
-r = simulate([load_scenario("paper-fault-accel", ["duration=0.2"])] * 3, names, traces=False)
-stats = [build_kernel(Composition(n)).stats for n in names]
-print(json.dumps({"hits": sum(sum(s.cache_hits.values()) for s in stats),
-                  "misses": sum(sum(s.cache_misses.values()) for s in stats),
-                  "rmse": [float(v) for v in r.metrics["rmse_3d"]]}))
-"""
-
-
-@pytest.mark.slow
-def test_kernels_missing_from_the_cache_compile_in_forked_processes(tmp_path):
-    """With an empty cache, the three kernels of a batch compile at the same time in forked
-    processes that fill numba's disk cache: the batch itself loads all three (three cache hits,
-    no miss), and its numbers are those of a warm process."""
-    import json
-    import os
-    import subprocess
-    import sys
-
-    env = {**os.environ, "FTC_CACHE_DIR": str(tmp_path)}
-    env.pop("NUMBA_CACHE_DIR", None)
-    p = subprocess.run([sys.executable, "-c", _COLD_BATCH], env=env, capture_output=True,
-                       text=True, check=True)
-    doc = json.loads(p.stdout.strip().splitlines()[-1])
-    assert (doc["hits"], doc["misses"]) == (3, 0)
-    warm = simulate([load_scenario("paper-fault-accel", ["duration=0.2"])] * 3,
-                    ["pid", "smc", "ndo-smc"], traces=False)
-    assert doc["rmse"] == [float(v) for v in warm.metrics["rmse_3d"]]
-
-
 _TINY = '''
 from ftcanalysis._jit import cached_njit
 
