@@ -10,6 +10,7 @@ depending on the machine's history).
 import os
 import shutil
 import tempfile
+from pathlib import Path
 
 if not os.environ.get("FTC_CACHE_DIR"):        # before ftcanalysis is imported
     os.environ["FTC_CACHE_DIR"] = _OWN_CACHE = tempfile.mkdtemp(prefix="ftc-tests-cache-")
@@ -29,7 +30,6 @@ def pytest_sessionstart(session):
     very sources is used (its manifest's source hash: ``ftcanalysis._bundle``); the tests of
     compiling and of the wheel use cache folders of their own."""
     from importlib import metadata
-    from pathlib import Path
 
     from ftcanalysis import _bundle
 
@@ -42,7 +42,51 @@ def pytest_sessionstart(session):
         _bundle.install(dispatcher, folders[0])
 
 
+#: The subprocesses of the collected tests marked ``early``: node id -> (folder, processes).
+_EARLY = {}
+
+
+def _start_early(item):
+    if item.nodeid not in _EARLY:
+        folder = Path(tempfile.mkdtemp(prefix="ftc-tests-early-"))
+        _EARLY[item.nodeid] = (folder, item.get_closest_marker("early").args[0](folder))
+    return _EARLY[item.nodeid]
+
+
+def pytest_collection_finish(session):
+    """Start the subprocesses of the collected tests marked ``early``
+    (``@pytest.mark.early.with_args(start)``, ``start(folder)`` returning a list of
+    ``subprocess.Popen``; ``with_args``, since a mark called with one function marks it): tests that compile
+    kernels with an empty cache for a minute or more, while the suite, which runs one test at a
+    time, leaves about one of the two cores idle. They run at a lower priority (``nice``), so
+    that the tests before them are not slowed; their test waits for them (the ``early``
+    fixture)."""
+    if session.config.option.collectonly:
+        return
+    for item in session.items:
+        if item.get_closest_marker("early"):
+            _start_early(item)
+
+
+@pytest.fixture
+def early(request):
+    """``(folder, processes)`` of a test marked ``early``, started at the end of the collection
+    (or now, when the test was not collected with the session)."""
+    return _start_early(request.node)
+
+
+def nice_command(argv):
+    """``argv`` run at a lower priority (for ``early`` subprocesses)."""
+    return ["nice", "-n", "10", *argv]
+
+
 def pytest_unconfigure(config):
+    for folder, procs in _EARLY.values():
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        shutil.rmtree(folder, ignore_errors=True)
     if _OWN_CACHE is not None:
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 

@@ -9,6 +9,7 @@ import sys
 import mpmath
 import numpy as np
 import pytest
+from conftest import nice_command
 
 from ftcanalysis._jit import njit
 from ftcanalysis.controllers import controller_names
@@ -127,9 +128,23 @@ np.savez(sys.argv[2], status=np.asarray(r.status, dtype=str), t_end=r.t_end,
 """
 
 
+def _runs():
+    return [(s, c) for s in builtin_names() for c in controller_names()]
+
+
+def _start_strict(folder):
+    """The strict kernels' batch, in a fresh interpreter with an empty cache of its own."""
+    env = {**os.environ, "FTC_STRICT_MATH": "1", "FTC_CACHE_DIR": str(folder / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    with open(folder / "stderr", "w") as err:
+        return [subprocess.Popen(nice_command([sys.executable, "-c", _STRICT_RUN,
+                                               json.dumps(_runs()), str(folder / "strict.npz")]),
+                                 env=env, stdout=subprocess.DEVNULL, stderr=err)]
+
+
 @pytest.mark.slow
-def test_the_kernels_equal_the_strict_kernels_on_every_builtin_scenario_and_controller(
-        tmp_path):
+@pytest.mark.early.with_args(_start_strict)
+def test_the_kernels_equal_the_strict_kernels_on_every_builtin_scenario_and_controller(early):
     """Every built-in scenario (its full duration) under every built-in controller, with the
     vectorised functions and, in a fresh interpreter with an empty cache, with libm's: the same
     status and end time (a divergence at the same step); each metric within 1e-9 of its largest
@@ -147,11 +162,10 @@ def test_the_kernels_equal_the_strict_kernels_on_every_builtin_scenario_and_cont
     processes that fill numba's disk cache (``simulator._precompile``): the batch itself loads
     every one (a cache hit each, no miss).
     """
-    runs = [(s, c) for s in builtin_names() for c in controller_names()]
-    env = {**os.environ, "FTC_STRICT_MATH": "1", "FTC_CACHE_DIR": str(tmp_path / "cache")}
-    subprocess.run([sys.executable, "-c", _STRICT_RUN, json.dumps(runs),
-                    str(tmp_path / "strict.npz")], env=env, check=True, timeout=1200)
-    strict = np.load(tmp_path / "strict.npz")
+    folder, (proc,) = early
+    assert proc.wait(timeout=1200) == 0, (folder / "stderr").read_text()[-3000:]
+    runs = _runs()
+    strict = np.load(folder / "strict.npz")
     kernels = {composition_of(load_scenario(s), c) for s, c in runs}
     assert len(kernels) > 2
     assert list(strict["hits"]) == [1] * len(kernels) and list(strict["misses"]) == [0] * len(

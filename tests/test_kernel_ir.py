@@ -9,7 +9,8 @@ array). Before this was mended they took 15-20 % of a batch's time (``perf``: ``
 
 The test compiles kernels with an empty cache in fresh interpreters (numba shows no IR of a
 kernel loaded from its cache; two interpreters side by side, each with a cache of its own, each
-compiling some of the compositions), finds each one's time loop (the outermost natural loop around
+compiling some of the compositions, started as soon as the session has collected the test:
+``conftest.py``'s ``early``), finds each one's time loop (the outermost natural loop around
 the call of the controller's step) and every function called from it, and counts the calls to
 ``NRT_incref`` / ``NRT_decref`` in them.
 """
@@ -21,6 +22,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import nice_command
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -148,27 +150,35 @@ exit:
 _SHARES = ([2, 3], [0, 1, 4])
 
 
-def _compiled_modules(tmp_path):
-    """Composition label -> LLVM module text of the five kernels, compiled in two interpreters
-    side by side."""
+def _start_compiles(folder):
+    """The two interpreters that compile the five kernels side by side, each with an empty
+    cache of its own; they write the LLVM modules' text as JSON."""
     procs = []
     for k, share in enumerate(_SHARES):
-        env = dict(os.environ, FTC_CACHE_DIR=str(tmp_path / f"cache{k}"))
+        env = dict(os.environ, FTC_CACHE_DIR=str(folder / f"cache{k}"))
         env.pop("NUMBA_CACHE_DIR", None)
-        procs.append(subprocess.Popen(
-            [sys.executable, "-c", _WORKER, os.path.join(ROOT, "bench"), json.dumps(share)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT))
+        with open(folder / f"out{k}", "w") as out, open(folder / f"err{k}", "w") as err:
+            procs.append(subprocess.Popen(
+                nice_command([sys.executable, "-c", _WORKER, os.path.join(ROOT, "bench"),
+                              json.dumps(share)]),
+                env=env, stdout=out, stderr=err, cwd=ROOT))
+    return procs
+
+
+def _compiled_modules(early):
+    """Composition label -> LLVM module text of the five kernels."""
+    folder, procs = early
     modules = {}
-    for proc in procs:
-        out, err = proc.communicate()
-        assert proc.returncode == 0, err
-        modules.update(json.loads(out.strip().splitlines()[-1]))
+    for k, proc in enumerate(procs):
+        assert proc.wait(timeout=1200) == 0, (folder / f"err{k}").read_text()[-3000:]
+        modules.update(json.loads((folder / f"out{k}").read_text().strip().splitlines()[-1]))
     return modules
 
 
 @pytest.mark.slow
-def test_no_reference_counting_in_the_time_loop_of_any_composition(tmp_path):
-    modules = _compiled_modules(tmp_path)
+@pytest.mark.early.with_args(_start_compiles)
+def test_no_reference_counting_in_the_time_loop_of_any_composition(early):
+    modules = _compiled_modules(early)
     assert len(modules) == 5
     counting = []
     for label, module in modules.items():
