@@ -53,14 +53,21 @@ def _start_early(item):
     return _EARLY[item.nodeid]
 
 
+def pytest_collection_modifyitems(session, config, items):
+    """The tests marked ``early`` run last (in their order), so that their subprocesses have
+    the rest of the suite to run in."""
+    items[:] = ([i for i in items if not i.get_closest_marker("early")]
+                + [i for i in items if i.get_closest_marker("early")])
+
+
 def pytest_collection_finish(session):
     """Start the subprocesses of the collected tests marked ``early``
     (``@pytest.mark.early.with_args(start)``, ``start(folder)`` returning a list of
-    ``subprocess.Popen``; ``with_args``, since a mark called with one function marks it): tests that compile
-    kernels with an empty cache for a minute or more, while the suite, which runs one test at a
-    time, leaves about one of the two cores idle. They run at a lower priority (``nice``), so
-    that the tests before them are not slowed; their test waits for them (the ``early``
-    fixture)."""
+    ``subprocess.Popen``; ``with_args``, since a mark called with one function marks that
+    function): tests that compile kernels with an empty cache for a minute or more, while the
+    suite, which runs one test at a time, leaves about one of the two cores idle. They run at a
+    lower priority (``nice``), so that the tests before them are not slowed; their test waits
+    for them (the ``early`` fixture)."""
     if session.config.option.collectonly:
         return
     for item in session.items:
