@@ -192,13 +192,16 @@ def _rho_min(plant, ctrl):
 
 def _rho_min_affine(a0, a1):
     def stable(rho):
-        return float(np.max(np.linalg.eigvals(a0 + rho * (a1 - a0)).real)) < _STABLE_TOL
+        """Whether the closed loop at each rho of an array is stable (one LAPACK call per
+        matrix, as for a single one: stacked, the same eigenvalues to the bit)."""
+        a = a0 + np.multiply.outer(rho, a1 - a0)
+        return np.max(np.linalg.eigvals(a).real, axis=-1) < _STABLE_TOL
 
     if not stable(1.0):
         return np.inf
     grid = np.linspace(1.0, 1e-4, 400)
-    unstable = [r for r in grid if not stable(r)]
-    if not unstable:
+    unstable = grid[~stable(grid)]
+    if unstable.size == 0:
         return 0.0
     lo, hi = unstable[0], unstable[0] + (grid[0] - grid[1])
     for _ in range(50):
