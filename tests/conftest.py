@@ -28,7 +28,8 @@ def pytest_sessionstart(session):
     has them): ``python -m pytest`` imports the package from the checkout, whose folder has no
     compiled kernels, so every kernel would compile once more. Only a wheel built from these
     very sources is used (its manifest's source hash: ``ftcanalysis._bundle``); the tests of
-    compiling and of the wheel use cache folders of their own."""
+    compiling and of the installed wheel use cache folders of their own (the wheel's build
+    uses this one, and loads these kernels)."""
     from importlib import metadata
 
     from ftcanalysis import _bundle
