@@ -78,8 +78,8 @@ def pytest_collection_finish(session):
 
 @pytest.fixture
 def early(request):
-    """``(folder, processes)`` of a test marked ``early``, started at the end of the collection
-    (or now, when the test was not collected with the session)."""
+    """``(folder, processes)`` of a test marked ``early``, started at the end of the
+    collection."""
     return _start_early(request.node)
 
 
