@@ -20,6 +20,7 @@ import numpy as np
 
 from ._config import ConfigError
 from . import _fork
+from ._floattext import csv_lines
 from ._output import write_atomic
 from .controllers import get_controller
 from .disturbances import N_TERM_FIELDS, TERM, evaluate, terms
@@ -139,11 +140,7 @@ class SimResult:
             # streamed a block of rows at a time: the text is never whole in memory
             yield ",".join(self.trace_names) + "\n"
             for start in range(0, len(values), rows):
-                block = values[start:start + rows]
-                cells = [[repr(v) for v in col.tolist()] for col in block.T]  # shortest form
-                for j, k in zip(*np.nonzero(~np.isfinite(block.T))):
-                    cells[j][k] = ""
-                yield "".join(",".join(row) + "\n" for row in zip(*cells))
+                yield csv_lines(values[start:start + rows])   # repr's shortest form
 
         write_atomic(path, blocks())
 

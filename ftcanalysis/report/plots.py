@@ -48,7 +48,10 @@ def _kw(name):
 _RC = {"svg.hashsalt": "ftcanalysis", "svg.fonttype": "none", "font.size": 9,
        "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8, "lines.linewidth": 1.2,
        "xtick.labelsize": 8, "ytick.labelsize": 8,
-       "axes.grid": True, "grid.alpha": 0.3, "svg.image_inline": True}
+       "axes.grid": True, "grid.alpha": 0.3, "svg.image_inline": True,
+       # titles at the top of their axes: where matplotlib puts them when no tick labels are on
+       # top, without measuring the ticks of every axes at each drawing (a seventh of the time)
+       "axes.titley": 1.0}
 
 
 def decimate(t, y, bins=BINS):
