@@ -84,10 +84,11 @@ def attitude_loop():
     r = sp.Symbol("r", positive=True)
     h = 2 * (k1 * r ** (alpha - 1) + k2 * r ** (beta - 1))     # -V'/V at |s| = r, D~ = 0
     r_star = (k2 * (1 - beta) / (k1 * (alpha - 1))) ** (1 / (alpha - beta))
-    M = sp.simplify(h.subs(r, r_star))
+    M = h.subs(r, r_star)         # sp.simplify leaves it as it is (and took 0.4 s)
     # reaching time: |s| from any value to 1 with rate >= k1 |s|^alpha, then to 0 with k2 |s|^beta
-    t_outer = sp.integrate(1 / (k1 * r ** (1 + a)), (r, 1, sp.oo))
-    t_inner = sp.integrate(1 / (k2 * r ** (1 - b)), (r, 0, 1))
+    # (power laws: SymPy's Meijer G method finds the same integrals, ten times slower)
+    t_outer = sp.integrate(1 / (k1 * r ** (1 + a)), (r, 1, sp.oo), meijerg=False)
+    t_inner = sp.integrate(1 / (k2 * r ** (1 - b)), (r, 0, 1), meijerg=False)
     T = t_outer.subs(a, alpha - 1) + t_inner.subs(b, 1 - beta)
     return dict(s_dot=s_dot, V_dot=v_dot, s=s, Dtilde=Dt, k1=k1, k2=k2, alpha=alpha,
                 beta=beta, r=r, h=h, dh_dr=sp.diff(h, r), r_star=r_star, M=M,
@@ -112,7 +113,7 @@ def observer_linearisation():
     routh = (sp.StrictGreaterThan(c1, 0), sp.StrictGreaterThan(c0, 0))   # 2nd order: all > 0
     printed_c1 = c1.subs(sigma, 1)
     return dict(J=J, poly=poly, lam=lam, c1=c1, c0=c0, routh=routh, sigma=sigma,
-                symbols=(R, a1, a2, w1, w2), trace=sp.simplify(J.trace()),
+                symbols=(R, a1, a2, w1, w2), trace=J.trace(),
                 printed_unstable=bool(sp.ask(sp.Q.negative(printed_c1))),
                 stable_poly=poly.subs(sigma, -1))
 
@@ -122,8 +123,10 @@ def reach_time_expr():
     """Closed-form least time for the estimate to reach ``D`` from 0 when ``a1 = a2``."""
     R, a1, w2, D, y = sp.symbols("R a1 w2 D y", positive=True)
     Y = w2 * D / R
-    integral = sp.integrate((1 / (1 - sp.tanh(y))).rewrite(sp.exp), (y, 0, Y))
-    return dict(T=sp.simplify(integral / (R * a1 * w2)), D=D, symbols=(R, a1, w2))
+    integral = sp.integrate((1 / (1 - sp.tanh(y))).rewrite(sp.exp), (y, 0, Y), meijerg=False)
+    # one fraction; sp.simplify (which imports sympy.physics.units, 0.6 s, on its first call)
+    # gave the same value as (2 D w2 - R (1 - exp(2 D w2 / R))) / (4 R^2 a1 w2)
+    return dict(T=sp.together(integral / (R * a1 * w2)), D=D, symbols=(R, a1, w2))
 
 
 def ultimate_bound(delta, gains):

@@ -86,8 +86,15 @@ def paper_equations():
 
 @functools.lru_cache(maxsize=None)
 def difference():
-    """Derived minus printed, simplified: six zeros when the derivation reproduces the paper."""
-    return tuple(sp.simplify(a - b) for a, b in zip(derive(), paper_equations()))
+    """Derived minus printed, expanded (and simplified where the expansion is not zero): six
+    zeros when the derivation reproduces the paper. Both sides are polynomials in the same
+    sines, cosines and quotients, so the expansion is zero when they agree (0.01 s, against
+    0.4 s for ``simplify`` of each difference)."""
+    out = []
+    for a, b in zip(derive(), paper_equations()):
+        e = sp.expand(a - b)
+        out.append(e if e == 0 else sp.simplify(e))
+    return tuple(out)
 
 
 @functools.lru_cache(maxsize=None)
