@@ -417,6 +417,7 @@ def test_reused_figures_and_trace_files_are_the_ones_drawn(tmp_path, monkeypatch
     changed scenario redraws its own figures only."""
     import ftcanalysis.report.render as render
     from ftcanalysis.report import run_study
+    from ftcanalysis.report.plots import SCENARIO_PARTS
     from ftcanalysis.scenarios import load_scenario
 
     monkeypatch.setenv("FTC_CACHE_DIR", str(tmp_path / "cache"))
@@ -442,7 +443,7 @@ def test_reused_figures_and_trace_files_are_the_ones_drawn(tmp_path, monkeypatch
         assert all((out / c).read_bytes() == (fresh / c).read_bytes() for c in csvs)
     changed = [scenarios[0], load_scenario("step-nominal", ["duration=1.5"])]
     render.render_report(run_study(changed), tmp_path / "changed")
-    assert drawn == ["step-nominal"]
+    assert drawn == ["step-nominal"] * len(SCENARIO_PARTS)     # a job per figure
 
 
 def test_the_reuse_caches_keep_the_most_recently_used_files(tmp_path):

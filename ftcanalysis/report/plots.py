@@ -5,12 +5,14 @@ drawn, so a 40 s trace costs about a thousand points whatever its rate, and chat
 visible. SVGs are made deterministic: fixed hash salt, no date, text kept as text.
 """
 
+import dataclasses
 import io
 import re
 
 import numpy as np
 
 __all__ = ["decimate", "to_svg", "FigurePool", "scenario_figures", "bode_figures", "BODE_PARTS",
+           "SCENARIO_PARTS",
            "COLORS", "STYLES", "color", "style"]
 
 BINS = 400
@@ -204,119 +206,167 @@ _UNITS = {"x": "m/s²", "y": "m/s²", "z": "m/s²", "roll": "rad/s²", "pitch": 
           "yaw": "rad/s²"}
 
 
-def scenario_figures(scenario, result, pool=None):
+def scenario_figures(scenario, result, parts=None, pool=None):
     """Figures of one scenario under its controllers: list of ``(caption, svg)``, drawn on the
-    figures of ``pool`` (a :class:`FigurePool`; default a new one)."""
+    figures of ``pool`` (a :class:`FigurePool`; default a new one). ``parts``: names of
+    :data:`SCENARIO_PARTS` (default all of them, in that order)."""
     import matplotlib
 
     pool = FigurePool() if pool is None else pool
     with matplotlib.rc_context(_RC):
         return [(caption, pool.svg(fig))
-                for caption, fig in scenario_plots(scenario, result, pool)]
+                for caption, fig in scenario_plots(scenario, result, pool, parts)]
 
 
-def scenario_plots(scenario, result, pool=None):
+def scenario_plots(scenario, result, pool=None, parts=None):
     """Figures of one scenario under its controllers: list of ``(caption, Figure)``, taken
-    from ``pool`` (a :class:`FigurePool`; default new figures)."""
+    from ``pool`` (a :class:`FigurePool`; default new figures); ``parts`` as for
+    :func:`scenario_figures`. A part that does not apply to the scenario (rotors without a
+    rotor stage, say) has no figure."""
     import matplotlib
 
     pool = FigurePool() if pool is None else pool
-    figs = []
     traces = [result.trace(i) for i in range(len(result))]
-    names = result.controllers
     events = _events(scenario)
-    note = _event_note(events)
+    run = _Runs(scenario, result, traces, result.controllers, events, _event_note(events))
+    figs = []
     with matplotlib.rc_context(_RC):
-        fig, ax = pool.figure(1, 2, height=3.2)
-        tr0 = traces[0]
-        ax[0, 0].plot(tr0["x_ref"], tr0["y_ref"], color=COLORS["ref"], linewidth=0.8,
-                      linestyle=":", label="reference")
-        ax[0, 1].plot(tr0["t"], tr0["z_ref"], color=COLORS["ref"], linewidth=0.8,
-                      linestyle=":", label="reference")
-        for i, tr in enumerate(traces):
-            ax[0, 0].plot(*_thin(tr["x"], tr["y"]), **_kw(names[i]))
-            _line(ax[0, 1], tr["t"], tr["z"], **_kw(names[i]))
-            _mark_end(ax[0, 1], result, i, tr["t"], tr["z"])
-        ax[0, 0].set(xlabel="x [m]", ylabel="y [m]", title="path in the x-y plane")
-        ax[0, 0].set_aspect("equal", adjustable="datalim")
-        ax[0, 1].set(xlabel="t [s]", ylabel="z [m]", title="altitude")
-        _mark_events([ax[0, 1]], events, legend=True)
-        ax[0, 1].legend(loc="best")
-        figs.append(("Path against the reference (dotted; x marks where a run diverged)."
-                     + note, fig))
-
-        fig, ax = pool.figure(3, sharex=True)
-        for r, ch in enumerate("xyz"):
-            for i, tr in enumerate(traces):
-                _line(ax[r, 0], tr["t"], tr[f"{ch}_ref"] - tr[ch], **_kw(names[i]))
-            ax[r, 0].set(ylabel=f"e_{ch} [m]")
-        _mark_events(ax[:, 0], events, legend=True)
-        ax[0, 0].legend(loc="best", ncols=4)
-        ax[2, 0].set(xlabel="t [s]")
-        figs.append(("Position errors, reference minus position." + note, fig))
-
-        fig, ax = pool.figure(3, sharex=True)
-        for r, ch in enumerate(("roll", "pitch", "yaw")):
-            for i, tr in enumerate(traces):
-                _line(ax[r, 0], tr["t"], tr[f"{ch}_cmd"] - tr[ch], **_kw(names[i]))
-            ax[r, 0].set(ylabel=f"e_{ch} [rad]")
-        _mark_events(ax[:, 0], events, legend=True)
-        ax[0, 0].legend(loc="best", ncols=4)
-        ax[2, 0].set(xlabel="t [s]")
-        figs.append(("Attitude errors: commanded (filtered) attitude minus attitude." + note,
-                     fig))
-
-        fig, ax = pool.figure(4, len(traces), height=1.6, sharex=True)
-        units = ("N", "N m", "N m", "N m")
-        for j, tr in enumerate(traces):
-            c = color(names[j])
-            for r in range(4):
-                a = ax[r, j]
-                tb, lo, hi, mean = _envelope(tr["t"], tr[f"U{r + 1}"])
-                a.fill_between(tb, lo, hi, color=c, alpha=0.3, linewidth=0,
-                               label="commanded U: range")
-                a.plot(tb, mean, color=c, linewidth=1.0, label="commanded U: mean")
-                tb, _, _, applied = _envelope(tr["t"], tr[f"u{r + 1}"])
-                a.plot(tb, applied, color="#000000", linewidth=0.9, linestyle="--",
-                       label="applied u: mean")
-                a.set(ylabel=f"U{r + 1} [{units[r]}]" if j == 0 else "")
-            ax[0, j].set(title=names[j])
-            ax[3, j].set(xlabel="t [s]")
-            _mark_events(ax[:, j], events)
-        ax[0, 0].legend(loc="best")
-        figs.append(("Control inputs: the band is the range the commanded input U covers in "
-                     f"each of {BINS} time bins (a wide band is chattering), the solid line its "
-                     "mean, the dashed line the mean applied input after the fault "
-                     "(u = ρ U + α f)." + note, fig))
-
-        if "T1" in result.trace_names and scenario.vehicle.rotors.layout != "none":
-            figs.append(_rotor_figure(pool, scenario, traces, names, events, note))
-        if "wind_x" in result.trace_names and scenario.wind.on:
-            figs.append(_wind_figure(pool, traces[0], events, note))
-        if "x_meas" in result.trace_names and scenario.sensors.on:
-            figs.append(_measured_figure(pool, traces, names, events, note))
-
-        if "ndo-smc" in names:
-            k = names.index("ndo-smc")
-            tr = traces[k]
-            fig, ax = pool.figure(3, 2, height=1.6, sharex=True)
-            for n, ch in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
-                a = ax[n % 3, n // 3]
-                tb, lo, hi, mean = _envelope(tr["t"], tr[f"D_{ch}"])
-                a.fill_between(tb, lo, hi, color="#777777", alpha=0.3, linewidth=0,
-                               label="true D: range")
-                a.plot(tb, mean, color="#333333", linewidth=1.0, label="true D: mean")
-                _line(a, tr["t"], tr[f"Dhat_{ch}"], color=COLORS["ndo-smc"],
-                      linestyle="-.", label="estimate D̂")
-                a.set(ylabel=f"D_{ch} [{_UNITS[ch]}]")
-                _mark_events([a], events)
-            ax[0, 0].legend(loc="best")
-            ax[2, 0].set(xlabel="t [s]")
-            ax[2, 1].set(xlabel="t [s]")
-            figs.append(("NDO-SMC: true lumped disturbance D (what the nominal model leaves out; "
-                         "its range and mean per time bin, as for the inputs) against the "
-                         "observer's estimate D̂." + note, fig))
+        for part in SCENARIO_PARTS if parts is None else parts:
+            fig = _PARTS[part](pool, run)
+            if fig is not None:
+                figs.append(fig)
     return figs
+
+
+@dataclasses.dataclass(frozen=True)
+class _Runs:
+    """What the figures of a scenario are drawn from."""
+
+    scenario: object
+    result: object
+    traces: list
+    names: list
+    events: list
+    note: str
+
+
+def _path_figure(pool, run):
+    traces, names, events = run.traces, run.names, run.events
+    fig, ax = pool.figure(1, 2, height=3.2)
+    tr0 = traces[0]
+    ax[0, 0].plot(tr0["x_ref"], tr0["y_ref"], color=COLORS["ref"], linewidth=0.8,
+                  linestyle=":", label="reference")
+    ax[0, 1].plot(tr0["t"], tr0["z_ref"], color=COLORS["ref"], linewidth=0.8,
+                  linestyle=":", label="reference")
+    for i, tr in enumerate(traces):
+        ax[0, 0].plot(*_thin(tr["x"], tr["y"]), **_kw(names[i]))
+        _line(ax[0, 1], tr["t"], tr["z"], **_kw(names[i]))
+        _mark_end(ax[0, 1], run.result, i, tr["t"], tr["z"])
+    ax[0, 0].set(xlabel="x [m]", ylabel="y [m]", title="path in the x-y plane")
+    ax[0, 0].set_aspect("equal", adjustable="datalim")
+    ax[0, 1].set(xlabel="t [s]", ylabel="z [m]", title="altitude")
+    _mark_events([ax[0, 1]], events, legend=True)
+    ax[0, 1].legend(loc="best")
+    return ("Path against the reference (dotted; x marks where a run diverged)." + run.note,
+            fig)
+
+
+def _error_figure(pool, run, channels, error, unit):
+    fig, ax = pool.figure(3, sharex=True)
+    for r, ch in enumerate(channels):
+        for i, tr in enumerate(run.traces):
+            _line(ax[r, 0], tr["t"], error(tr, ch), **_kw(run.names[i]))
+        ax[r, 0].set(ylabel=f"e_{ch} [{unit}]")
+    _mark_events(ax[:, 0], run.events, legend=True)
+    ax[0, 0].legend(loc="best", ncols=4)
+    ax[2, 0].set(xlabel="t [s]")
+    return fig
+
+
+def _position_figure(pool, run):
+    fig = _error_figure(pool, run, "xyz", lambda tr, ch: tr[f"{ch}_ref"] - tr[ch], "m")
+    return "Position errors, reference minus position." + run.note, fig
+
+
+def _attitude_figure(pool, run):
+    fig = _error_figure(pool, run, ("roll", "pitch", "yaw"),
+                        lambda tr, ch: tr[f"{ch}_cmd"] - tr[ch], "rad")
+    return ("Attitude errors: commanded (filtered) attitude minus attitude." + run.note, fig)
+
+
+def _inputs_figure(pool, run):
+    traces, names = run.traces, run.names
+    fig, ax = pool.figure(4, len(traces), height=1.6, sharex=True)
+    units = ("N", "N m", "N m", "N m")
+    for j, tr in enumerate(traces):
+        c = color(names[j])
+        for r in range(4):
+            a = ax[r, j]
+            tb, lo, hi, mean = _envelope(tr["t"], tr[f"U{r + 1}"])
+            a.fill_between(tb, lo, hi, color=c, alpha=0.3, linewidth=0,
+                           label="commanded U: range")
+            a.plot(tb, mean, color=c, linewidth=1.0, label="commanded U: mean")
+            tb, _, _, applied = _envelope(tr["t"], tr[f"u{r + 1}"])
+            a.plot(tb, applied, color="#000000", linewidth=0.9, linestyle="--",
+                   label="applied u: mean")
+            a.set(ylabel=f"U{r + 1} [{units[r]}]" if j == 0 else "")
+        ax[0, j].set(title=names[j])
+        ax[3, j].set(xlabel="t [s]")
+        _mark_events(ax[:, j], run.events)
+    ax[0, 0].legend(loc="best")
+    return ("Control inputs: the band is the range the commanded input U covers in "
+            f"each of {BINS} time bins (a wide band is chattering), the solid line its "
+            "mean, the dashed line the mean applied input after the fault "
+            "(u = ρ U + α f)." + run.note, fig)
+
+
+def _rotors_part(pool, run):
+    if "T1" in run.result.trace_names and run.scenario.vehicle.rotors.layout != "none":
+        return _rotor_figure(pool, run.scenario, run.traces, run.names, run.events, run.note)
+    return None
+
+
+def _wind_part(pool, run):
+    if "wind_x" in run.result.trace_names and run.scenario.wind.on:
+        return _wind_figure(pool, run.traces[0], run.events, run.note)
+    return None
+
+
+def _measured_part(pool, run):
+    if "x_meas" in run.result.trace_names and run.scenario.sensors.on:
+        return _measured_figure(pool, run.traces, run.names, run.events, run.note)
+    return None
+
+
+def _observer_part(pool, run):
+    if "ndo-smc" not in run.names:
+        return None
+    tr = run.traces[run.names.index("ndo-smc")]
+    fig, ax = pool.figure(3, 2, height=1.6, sharex=True)
+    for n, ch in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
+        a = ax[n % 3, n // 3]
+        tb, lo, hi, mean = _envelope(tr["t"], tr[f"D_{ch}"])
+        a.fill_between(tb, lo, hi, color="#777777", alpha=0.3, linewidth=0,
+                       label="true D: range")
+        a.plot(tb, mean, color="#333333", linewidth=1.0, label="true D: mean")
+        _line(a, tr["t"], tr[f"Dhat_{ch}"], color=COLORS["ndo-smc"],
+              linestyle="-.", label="estimate D̂")
+        a.set(ylabel=f"D_{ch} [{_UNITS[ch]}]")
+        _mark_events([a], run.events)
+    ax[0, 0].legend(loc="best")
+    ax[2, 0].set(xlabel="t [s]")
+    ax[2, 1].set(xlabel="t [s]")
+    return ("NDO-SMC: true lumped disturbance D (what the nominal model leaves out; "
+            "its range and mean per time bin, as for the inputs) against the "
+            "observer's estimate D̂." + run.note, fig)
+
+
+#: The figures of a scenario (:func:`scenario_figures`), in the report's order: name -> the
+#: function that draws it (or returns None where it does not apply).
+_PARTS = {"path": _path_figure, "position": _position_figure, "attitude": _attitude_figure,
+          "inputs": _inputs_figure, "rotors": _rotors_part, "wind": _wind_part,
+          "measured": _measured_part, "observer": _observer_part}
+SCENARIO_PARTS = tuple(_PARTS)
 
 
 def _rotor_figure(pool, scenario, traces, names, events, note):

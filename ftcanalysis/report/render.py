@@ -19,7 +19,7 @@ from .._output import dumps, plain, write_atomic, write_marker, write_together
 from . import findings, paper, reuse
 from ..metrics import RISE_FRACTION, SETTLING_BAND
 from .._fork import map_shares, start_shares
-from .plots import FigurePool, bode_figures, scenario_figures
+from .plots import SCENARIO_PARTS, FigurePool, bode_figures, scenario_figures
 
 __all__ = ["render_report", "metrics_document", "template_dir", "summary_rows", "environment",
            "versions", "data_files", "draw_all"]
@@ -384,15 +384,22 @@ def render_report(study, out_dir, progress=None, use_cache=True):
     say("plotting")
     files = data_files(study)
     # the scenarios' figures in forked processes; meanwhile the linear analyses end
-    # (run_study(wait=False)) and this process draws the Bode figures
-    scenario_figs = reuse.figures([(scenario_figures, (s, study.results[i]))
-                                   for i, s in enumerate(study.scenarios)], draw_all, use_cache)
+    # (run_study(wait=False)) and this process draws the Bode figures. A job is one figure of
+    # one scenario, listed figure by figure (each figure of every scenario, then the next), so
+    # that the processes' round-robin shares are as heavy as each other
+    n = len(study.scenarios)
+    scenario_figs = reuse.figures([(scenario_figures, (study.scenarios[i], study.results[i],
+                                                       (part,)))
+                                   for part in SCENARIO_PARTS for i in range(n)],
+                                  draw_all, use_cache)
     study.complete()
     claims = findings.claims(study)
     margins = study.linear[0]["loops"] if study.linear else {}
     bode = reuse.figures([(bode_figures, (study.bode, margins))],
                          lambda jobs: draw_all(jobs, workers=1), use_cache)()[0]
-    drawn = scenario_figs()
+    by_part = scenario_figs()
+    drawn = [[fig for p in range(len(SCENARIO_PARTS)) for fig in by_part[p * n + i]]
+             for i in range(n)]
     sections = []
     for i, s in enumerate(study.scenarios):
         figures = [(cap, Markup(svg)) for cap, svg in drawn[i]]

@@ -66,15 +66,22 @@ def _result_parts(result):
             np.asarray(result.t_end), result.trace_names, traces)
 
 
-def _job_key(func, args):
+def _job_key(func, args, digests):
+    """The cache key of a job; ``digests`` (``id -> (arg, digest)``) holds the digests of the
+    arguments of the jobs before, so that an argument several jobs share (a scenario's runs,
+    one job per figure) is digested once."""
     import matplotlib
 
     from ..controllers import controller_names
 
-    parts = [_result_parts(a) if hasattr(a, "trace_rows") else a for a in args]
+    def of(a):
+        if id(a) not in digests:
+            digests[id(a)] = (a, digest(_result_parts(a) if hasattr(a, "trace_rows") else a))
+        return digests[id(a)][1]
+
     return {"function": f"{func.__module__}.{func.__qualname__}",
             "matplotlib": matplotlib.__version__, "controllers": controller_names(),
-            "inputs": digest(*parts)}
+            "inputs": digest(*[of(a) for a in args])}
 
 
 def figures(jobs, start, use_cache=True):
@@ -82,7 +89,9 @@ def figures(jobs, start, use_cache=True):
     svg)``): the figures of earlier reports whose inputs are the same are read, and
     ``start(missing_jobs)`` starts drawing the others and returns a ``collect()`` that gives
     them. Returns a ``collect()`` that gives every job's figures (and caches the new ones)."""
-    keys = [_job_key(func, args) for func, args in jobs] if use_cache else [None] * len(jobs)
+    digests = {}
+    keys = ([_job_key(func, args, digests) for func, args in jobs] if use_cache
+            else [None] * len(jobs))
     out = [load_json("figures", k, touch=True) if use_cache else None for k in keys]
     missing = [i for i, v in enumerate(out) if v is None]
     drawing = start([jobs[i] for i in missing]) if missing else list
