@@ -225,13 +225,18 @@ def scenario_plots(scenario, result, pool=None, parts=None):
     rotor stage, say) has no figure."""
     import matplotlib
 
+    parts = SCENARIO_PARTS if parts is None else tuple(parts)
+    unknown = [p for p in parts if p not in _PARTS]
+    if unknown:
+        raise ValueError(f"unknown figure {unknown[0]!r}; the figures of a scenario are "
+                         f"{', '.join(SCENARIO_PARTS)}")
     pool = FigurePool() if pool is None else pool
     traces = [result.trace(i) for i in range(len(result))]
     events = _events(scenario)
     run = _Runs(scenario, result, traces, result.controllers, events, _event_note(events))
     figs = []
     with matplotlib.rc_context(_RC):
-        for part in SCENARIO_PARTS if parts is None else parts:
+        for part in parts:
             fig = _PARTS[part](pool, run)
             if fig is not None:
                 figs.append(fig)
