@@ -482,33 +482,14 @@ def test_bode_figures_drawn_part_by_part_are_the_figures_drawn_together():
     assert bode_figures({**bode, "observer": {}}, margins, ("observer",)) == []
 
 
-def test_a_scenarios_figures_drawn_one_part_at_a_time_are_its_figures():
-    """The report draws a job per figure, figure by figure across the scenarios, on one pool:
-    put back together they are each scenario's figures drawn at once; an unknown part is an
-    error that names the parts."""
-    from ftcanalysis.report.plots import SCENARIO_PARTS, FigurePool, scenario_figures
-    from ftcanalysis.scenarios import load_scenario
-    from ftcanalysis.simulator import simulate
-
-    scenarios = [load_scenario(n, ["duration=2"]) for n in ("rotor-loss", "paper-fault")]
-    results = [simulate([s] * 3, ["pid", "smc", "ndo-smc"]) for s in scenarios]
-    pool = FigurePool()
-    by_part = {(part, i): scenario_figures(s, r, (part,), pool=pool)
-               for part in SCENARIO_PARTS for i, (s, r) in enumerate(zip(scenarios, results))}
-    for i, (s, r) in enumerate(zip(scenarios, results)):
-        whole = scenario_figures(s, r)
-        assert [f for part in SCENARIO_PARTS for f in by_part[part, i]] == whole
-        assert len(whole) == (6 if i == 0 else 5)          # rotor-loss has its rotor figure
-    with pytest.raises(ValueError, match="unknown figure 'bode'.*path, position"):
-        scenario_figures(scenarios[0], results[0], ("path", "bode"))
-
-
 def test_figures_drawn_on_reused_figures_are_the_figures_drawn_on_new_ones():
-    """A report's process draws its scenarios one after another on one ``FigurePool`` (the
-    axes and ticks of a figure made once): each scenario's SVGs are byte for byte the ones
-    drawn on new figures, whatever was drawn before on the same axes - other ranges,
-    divergences, an equal aspect, the rotor, wind and sensor figures' layouts."""
-    from ftcanalysis.report.plots import FigurePool, scenario_figures
+    """A report's process draws its scenarios' figures on one ``FigurePool`` (the axes and
+    ticks of a figure made once), a job per figure, figure by figure across the scenarios: put
+    back together, each scenario's SVGs are byte for byte the ones drawn at once on new
+    figures, whatever was drawn before on the same axes - other ranges, divergences, an equal
+    aspect, the rotor, wind and sensor figures' layouts. An unknown figure is an error that
+    names the figures."""
+    from ftcanalysis.report.plots import SCENARIO_PARTS, FigurePool, scenario_figures
     from ftcanalysis.scenarios import load_scenario
     from ftcanalysis.simulator import simulate
 
@@ -519,8 +500,14 @@ def test_figures_drawn_on_reused_figures_are_the_figures_drawn_on_new_ones():
     results = [simulate([s] * 3, controllers) for s in scenarios]
     assert {str(st) for r in results for st in r.status} > {"ok"}    # some runs diverge
     pool = FigurePool()
-    reused = [scenario_figures(s, r, pool=pool) for s, r in zip(scenarios, results)]
-    # made once: the path, two error figures, the inputs, the observer, rotors, wind, sensors
-    assert sum(len(v) for v in pool._free.values()) == 8 < sum(len(f) for f in reused)
+    by_part = {(part, i): scenario_figures(s, r, (part,), pool=pool)
+               for part in SCENARIO_PARTS for i, (s, r) in enumerate(zip(scenarios, results))}
+    reused = [[f for part in SCENARIO_PARTS for f in by_part[part, i]]
+              for i in range(len(scenarios))]
+    # made once: the path, one error figure for both (each drawn and turned into SVG before the
+    # next), the inputs, the observer, rotors, wind, sensors
+    assert sum(len(v) for v in pool._free.values()) == 7 < sum(len(f) for f in reused)
     for name, s, r, figs in zip(names, scenarios, results, reused):
         assert figs == scenario_figures(s, r), name
+    with pytest.raises(ValueError, match="unknown figure 'bode'.*path, position"):
+        scenario_figures(scenarios[0], results[0], ("path", "bode"))
