@@ -446,6 +446,20 @@ def test_reused_figures_and_trace_files_are_the_ones_drawn(tmp_path, monkeypatch
     assert drawn == ["step-nominal"] * len(SCENARIO_PARTS)     # a job per figure
 
 
+def test_figure_cache_keys_do_not_import_matplotlib():
+    """A report whose figures are all cached reads them without importing matplotlib (0.2 s):
+    the keys name its version from the installed metadata."""
+    code = ("import sys, importlib.metadata as md\n"
+            "from ftcanalysis.report import reuse\n"
+            "from ftcanalysis.scenarios import load_scenario\n"
+            "key = reuse._job_key(reuse.digest, (load_scenario('paper-nominal'), ('path',)), {})\n"
+            "assert key['matplotlib'] == md.version('matplotlib'), key\n"
+            "assert 'matplotlib' not in sys.modules\n"
+            "print('ok')\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+
+
 def test_the_reuse_caches_keep_the_most_recently_used_files(tmp_path):
     """``trim`` deletes the least recently used entries first, down to the size allowed."""
     from ftcanalysis._cache import trim

@@ -12,6 +12,7 @@ changes one scenario redraws that scenario's figures only.
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import os
 
@@ -66,12 +67,19 @@ def _result_parts(result):
             np.asarray(result.t_end), result.trace_names, traces)
 
 
+@functools.lru_cache(maxsize=None)
+def _matplotlib_version():
+    """The installed matplotlib's version, from its metadata: a report whose figures are all
+    cached does not import matplotlib (0.15-0.2 s)."""
+    from importlib.metadata import version
+
+    return version("matplotlib")
+
+
 def _job_key(func, args, digests):
     """The cache key of a job; ``digests`` (``id -> (arg, digest)``) holds the digests of the
     arguments of the jobs before, so that an argument several jobs share (a scenario's runs,
     one job per figure) is digested once."""
-    import matplotlib
-
     from ..controllers import controller_names
 
     def of(a):
@@ -80,7 +88,7 @@ def _job_key(func, args, digests):
         return digests[id(a)][1]
 
     return {"function": f"{func.__module__}.{func.__qualname__}",
-            "matplotlib": matplotlib.__version__, "controllers": controller_names(),
+            "matplotlib": _matplotlib_version(), "controllers": controller_names(),
             "inputs": digest(*[of(a) for a in args])}
 
 
