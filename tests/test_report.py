@@ -496,6 +496,34 @@ def test_bode_figures_drawn_part_by_part_are_the_figures_drawn_together():
     assert bode_figures({**bode, "observer": {}}, margins, ("observer",)) == []
 
 
+def test_bode_frequency_axes_are_labelled_at_their_decades_without_mathtext(monkeypatch):
+    """The log axes' labels are plain text with superscript digits (``10⁻²``), one at each
+    labelled power of ten, empty between (matplotlib's own labels are mathtext, whose parser is
+    not used at all)."""
+    import matplotlib.mathtext
+
+    from ftcanalysis.report.plots import _decade, bode_figures
+
+    assert [_decade(x) for x in (1e-3, 0.01, 1.0, 10.0, 100.0, 1e12)] == [
+        "10⁻³", "10⁻²", "10⁰", "10¹", "10²", "10¹²"]
+    assert [_decade(x) for x in (0.02, 3.0, 0.0, -10.0, float("nan"))] == [""] * 5
+    assert _decade(10.0 ** -2 * (1 + 1e-12)) == "10⁻²"
+
+    def no_mathtext(*args, **kwargs):
+        raise AssertionError("mathtext parsed")
+
+    monkeypatch.setattr(matplotlib.mathtext.MathTextParser, "parse", no_mathtext)
+    w = np.logspace(-3, 3, 200)
+    mag, ph = -20 * np.log10(w), -90 + 0 * w
+    bode = {"loops": {"x": {"pid": (w, mag, ph)}}, "observer": {"position": (w, mag, ph)}}
+    figs = bode_figures(bode, {}, ("position", "observer"))
+    assert len(figs) == 2
+    for _, svg in figs:
+        labels = re.findall(r"<text[^>]*>(10[⁻⁰¹²³⁴⁵⁶⁷⁸⁹]+)</text>", svg)
+        assert {"10⁻²", "10⁰", "10²"} <= set(labels), labels
+        assert "mathdefault" not in svg
+
+
 def test_figures_drawn_on_reused_figures_are_the_figures_drawn_on_new_ones():
     """A report's process draws its scenarios' figures on one ``FigurePool`` (the axes and
     ticks of a figure made once), a job per figure, figure by figure across the scenarios: put

@@ -462,6 +462,28 @@ BODE_PARTS = {"position": ("x", "y", "z"), "attitude": ("roll", "pitch", "yaw"),
               "observer": ()}
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _decade(x, pos=None):
+    """Tick label of a log axis: ``10³`` at a power of ten (plain text with superscript
+    digits), empty elsewhere. matplotlib's default labels are mathtext (``$10^{3}$``), whose
+    parser costs a few tenths of a second a process to build and about 10 ms a label."""
+    if not x > 0:
+        return ""
+    e = round(np.log10(x))
+    return "10" + str(e).translate(_SUPERSCRIPT) if np.isclose(x, 10.0 ** e, rtol=1e-9) else ""
+
+
+def _log_x(ax):
+    """The x axis of ``ax`` logarithmic, labelled at its decades by :func:`_decade`."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_formatter(FuncFormatter(_decade))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS), pool=None):
     """Bode plots of the loops and of the observers: list of ``(caption, svg)``.
 
@@ -486,9 +508,11 @@ def bode_figures(bode, margins=None, parts=tuple(BODE_PARTS), pool=None):
                 continue
             fig, ax = pool.figure(2, len(channels), height=2.1, sharex=True)
             for j, ch in enumerate(channels):
+                _log_x(ax[0, j])
+                _log_x(ax[1, j])
                 for name, (w, mag, ph) in loops[ch].items():
-                    ax[0, j].semilogx(w, mag, **_kw(name))
-                    ax[1, j].semilogx(w, ph, color=color(name), linestyle=style(name))
+                    ax[0, j].plot(w, mag, **_kw(name))
+                    ax[1, j].plot(w, ph, color=color(name), linestyle=style(name))
                     _margin_marks(ax[0, j], ax[1, j], w, mag, ph,
                                   margins.get(ch, {}).get(name), color(name))
                 ax[0, j].axhline(0, color="k", linewidth=0.5)
@@ -507,8 +531,9 @@ def _observer_figure(pool, obs):
     if not obs:
         return []
     fig, ax = pool.figure(1, 1, height=2.6)
+    _log_x(ax[0, 0])
     for k, (name, (w, mag, _)) in enumerate(obs.items()):
-        ax[0, 0].semilogx(w, mag, color=("#332288", "#117733")[k % 2],
+        ax[0, 0].plot(w, mag, color=("#332288", "#117733")[k % 2],
                           linestyle=("-", "--")[k % 2], label=f"{name} observer")
     ax[0, 0].axhline(-3, color="k", linewidth=0.5, linestyle=":")
     ax[0, 0].axvspan(0.3, 0.7, color="#DDCC77", alpha=0.4,
