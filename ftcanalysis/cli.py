@@ -817,12 +817,20 @@ def main(argv=None):
 
 
 def run():
-    """Console entry point: ``main()``, then exit without being interrupted while exiting."""
+    """Console entry point: ``main()``, then exit without being interrupted while exiting.
+
+    Before exiting, the live objects are moved to the collector's permanent generation
+    (``gc.freeze``): the interpreter's shutdown would otherwise run cyclic collections over
+    every object of the modules loaded (numba, SciPy, matplotlib, python-control), 0.3-0.45 s
+    after a simulation or a report, for nothing (the command's files are written and closed;
+    ``atexit`` handlers and reference-counted finalizers still run)."""
+    import gc
     import signal
 
     code = main()
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the work is done; let exit finish
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    gc.freeze()
     sys.exit(code)
 
 

@@ -143,6 +143,23 @@ def test_usage_errors_exit_2():
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "lqr" in p.stderr
 
 
+def test_the_entry_point_exits_with_the_command_code_and_its_objects_frozen():
+    """``ftc`` (``cli.run``) exits with the command's code, its output complete, after moving
+    the live objects out of the collector's reach (``gc.freeze``: no cyclic collection of every
+    loaded module at shutdown); ``atexit`` handlers still run."""
+    code = ("import atexit, gc, sys\n"
+            "atexit.register(lambda: print('frozen', gc.get_freeze_count() > 0, flush=True))\n"
+            "from ftcanalysis.cli import run\n"
+            "sys.argv = ['ftc', *sys.argv[1:]]\n"
+            "run()\n")
+    for args, expected in ((["scenarios"], 0), (["simulate"], 2)):
+        p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                           cwd=ROOT)
+        assert p.returncode == expected, p.stderr
+        assert p.stdout.endswith("frozen True\n"), p.stdout
+        assert ("paper-fault-accel" in p.stdout) == (expected == 0)
+
+
 def test_scenario_file_with_base_and_overrides(tmp_path, capsys):
     base = tmp_path / "base.toml"
     base.write_text('name = "mine"\nbase = "paper-fault-accel"\nduration = 2.0\n'
