@@ -1,7 +1,8 @@
 """The toolkit's on-disk cache folder and the hash that keys it to the installed sources.
 
 Everything cached is keyed by :func:`source_hash`, so a changed or upgraded package never reads
-an older entry. Entries are JSON or numba's own files: nothing is unpickled.
+an older entry. Entries are JSON, numba's own files or Jinja2's compiled templates: nothing is
+unpickled.
 """
 
 import functools

@@ -460,6 +460,35 @@ def test_figure_cache_keys_do_not_import_matplotlib():
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
 
 
+def test_page_templates_are_compiled_once_into_the_cache(tmp_path, monkeypatch):
+    """The pages' templates compiled once go to the cache folder (Jinja2's bytecode cache) and
+    render the same page from there; a template whose source changed is compiled again."""
+    from ftcanalysis.report.render import environment
+
+    monkeypatch.setenv("FTC_CACHE_DIR", str(tmp_path))
+    context = {"n": 3}
+    first = environment()
+    (tmp_path / "pages").mkdir()
+    page = tmp_path / "pages" / "page.j2"
+    page.write_text("{{ n }} runs")
+    first.loader.searchpath.append(str(page.parent))
+    assert first.get_template("page.j2").render(**context) == "3 runs"
+    [folder] = [p for p in tmp_path.iterdir() if p.name.startswith("templates-")]
+    assert len(list(folder.iterdir())) == 1
+    second = environment()
+    second.loader.searchpath.append(str(page.parent))
+
+    def no_compiling(*args, **kwargs):
+        raise AssertionError("compiled again")
+
+    monkeypatch.setattr(second, "compile", no_compiling)
+    assert second.get_template("page.j2").render(**context) == "3 runs"
+    page.write_text("{{ n }} flights")
+    third = environment()
+    third.loader.searchpath.append(str(page.parent))
+    assert third.get_template("page.j2").render(**context) == "3 flights"
+
+
 def test_the_reuse_caches_keep_the_most_recently_used_files(tmp_path):
     """``trim`` deletes the least recently used entries first, down to the size allowed."""
     from ftcanalysis._cache import trim

@@ -295,12 +295,21 @@ def _mathml(inner):
 
 
 def environment():
-    """The Jinja2 environment of the toolkit's pages (autoescape, StrictUndefined)."""
+    """The Jinja2 environment of the toolkit's pages (autoescape, StrictUndefined).
+
+    Compiled templates are kept in the toolkit's cache folder (Jinja2's
+    ``FileSystemBytecodeCache``, which compiles a template again when its source changes):
+    the report's template took 0.12-0.13 s to compile, 2 ms to load."""
     import jinja2
 
+    from .._cache import cache_dir
+
+    folder = cache_dir("templates")
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir())),
                              autoescape=True, undefined=jinja2.StrictUndefined,
-                             keep_trailing_newline=True)
+                             keep_trailing_newline=True,
+                             bytecode_cache=jinja2.FileSystemBytecodeCache(folder)
+                             if folder else None)
     env.filters["num"] = _fmt
     env.filters["mathml"] = _mathml
     env.filters["anchor"] = findings.anchor
