@@ -479,6 +479,23 @@ def _margins(cache, L, plant=None, ctrl=None):
     return dict(cache[key])
 
 
+def _loop_systems(cache, plant, ctrl, label):
+    """``(loop, closed_loop)`` of ``plant`` and ``ctrl`` named after ``label``, looked up in
+    ``cache`` (a dict, or None) by the label and the systems' numbers: scenarios that share a
+    loop (the paper's five share most) share these python-control systems, each interconnection
+    made once (python-control linearises every interconnection numerically)."""
+    def make():
+        return (loop(plant, ctrl, name=f"loop_{label}"),
+                closed_loop(plant, ctrl, name=f"closed_loop_{label}"))
+
+    if cache is None:
+        return make()
+    key = ("loop systems", label) + _systems_key(plant, ctrl)
+    if key not in cache:
+        cache[key] = make()
+    return cache[key]
+
+
 def _loop_document(out, ch, name, plant, scenario, freqs, amps, cache=None):
     """The ``ftc linear`` entry of one loop; fills ``out``'s python-control systems."""
     K = controller(ch, name, scenario)
@@ -486,8 +503,7 @@ def _loop_document(out, ch, name, plant, scenario, freqs, amps, cache=None):
         return {"linear_model": False, "note": NO_LINEAR_MODEL}
     rho = float(channel_effectiveness(scenario)[ACTUATOR[ch]])
     label = name.replace("-", "_")
-    L = loop(plant, K, name=f"loop_{ch}_{label}")
-    cl = closed_loop(plant, K, name=f"closed_loop_{ch}_{label}")
+    L, cl = _loop_systems(cache, plant, K, f"{ch}_{label}")
     out.controllers[ch][name], out.loops[ch][name] = K, L
     out.closed_loops[ch][name] = cl
     doc = {"linear_model": True, **_margins(cache, L, plant, K)}

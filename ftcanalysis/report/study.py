@@ -162,9 +162,6 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=T
     linear = functools.partial(_linear, study.scenarios, controllers, use_cache)
     pending = [i for i in range(n) if not _linear_cached(study, i, use_cache)]
     collect = None
-    if pending and _fork.can_fork():
-        say(f"linear analysis of {len(pending)} scenarios in a process of its own")
-        collect = _fork.start(linear, [pending])
     clock = time.perf_counter
     t = {"simulation": 0.0, "symbolic": 0.0, "linear": 0.0}
     for i, s in enumerate(study.scenarios):
@@ -172,6 +169,16 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=T
         t0 = clock()
         study.results.append(compare(s, controllers, traces=True, trace_every=TRACE_EVERY))
         t1 = clock()
+        if i == 0 and pending and _fork.can_fork():
+            # forked once numba's compiler context is loaded (the first call of a compiled
+            # function, about 0.6 s of CPU), which the linear analysis would load again, and
+            # with matplotlib's figure modules, which python-control imports there and the
+            # report's figures here (0.4-0.5 s)
+            import matplotlib.backends.backend_svg  # noqa: F401
+            import matplotlib.figure  # noqa: F401
+
+            say(f"linear analysis of {len(pending)} scenarios in a process of its own")
+            collect = _fork.start(linear, [pending])
         say(f"[{i + 1}/{n}] {s.name}: symbolic conditions")
         study.checks.append(check(s, use_cache=use_cache))
         t["simulation"] += t1 - t0
