@@ -339,7 +339,8 @@ study = run_study([load_scenario(n, ["duration=0.5"]) for n in sys.argv[1:]], sa
 bode = {"loops": {ch: {name: [a.tolist() for a in r] for name, r in by.items()}
                   for ch, by in study.bode["loops"].items()},
         "observer": {name: [a.tolist() for a in r] for name, r in study.bode["observer"].items()}}
-print(json.dumps({"said": said, "linear": study.linear, "bode": bode}))
+print(json.dumps({"said": said, "linear": study.linear, "bode": bode, "checks": study.checks,
+                  "timings": study.timings}))
 """
 
 
@@ -347,7 +348,9 @@ print(json.dumps({"said": said, "linear": study.linear, "bode": bode}))
 def test_a_study_computes_the_linear_documents_of_an_analysis_per_scenario():
     """``run_study`` computes the linear analyses in a forked process, sharing the margins of
     loops its scenarios share: its documents and Bode responses equal, to the bit, those of
-    one :func:`linear_analysis` per scenario with nothing shared, in this process."""
+    one :func:`linear_analysis` per scenario with nothing shared, in this process. The symbolic
+    conditions, checked in a forked process of their own, are those of ``check`` here."""
+    from ftcanalysis.analysis.cached import check
     from ftcanalysis.controllers import controller_names
     from ftcanalysis.report.study import _bode
 
@@ -363,3 +366,7 @@ def test_a_study_computes_the_linear_documents_of_an_analysis_per_scenario():
         assert json.dumps(got, sort_keys=True) == json.dumps(
             json.loads(json.dumps(lin.numbers, default=float)), sort_keys=True)
     assert json.dumps(doc["bode"], sort_keys=True) == json.dumps(_bode(alone[0]), sort_keys=True)
+    assert "symbolic conditions of 3 scenarios in a process of its own" in doc["said"]
+    here = [check(load_scenario(n, ["duration=0.5"]), use_cache=False) for n in names]
+    assert json.dumps(doc["checks"], sort_keys=True) == json.dumps(here, sort_keys=True)
+    assert doc["timings"]["symbolic"] > 0 and doc["timings"]["linear"] > 0

@@ -64,8 +64,9 @@ class Study:
     _finish: object = field(default=None, init=False, repr=False, compare=False)
 
     def complete(self):
-        """Wait for the linear analyses of ``run_study(..., wait=False)`` (``linear``,
-        ``bode`` and ``timings["linear"]`` are filled then); returns the study."""
+        """Wait for the symbolic conditions and linear analyses of ``run_study(...,
+        wait=False)`` (``checks``, ``linear``, ``bode`` and their ``timings`` are filled
+        then); returns the study."""
         finish, self._finish = self._finish, None
         if finish is not None:
             finish()
@@ -129,15 +130,27 @@ def _linear_cached(study, i, use_cache):
     return use_cache and is_cached("linear", s, names) and (i > 0 or is_cached("bode", s, names))
 
 
+def _checks(scenarios, use_cache, indices):
+    """``(document, seconds)`` of :func:`~ftcanalysis.analysis.cached.check` of
+    ``scenarios[i]`` for ``i`` in ``indices``."""
+    out = []
+    for i in indices:
+        t0 = time.perf_counter()
+        out.append((check(scenarios[i], use_cache=use_cache), time.perf_counter() - t0))
+    return out
+
+
 def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=True):
     """Simulate, check and linearise every scenario.
 
-    When linear analyses are not cached, they are computed in a forked process (where
-    :func:`ftcanalysis._fork.can_fork`) while this one simulates and checks; the documents do
-    not depend on where they were computed, and the ``linear`` timing is then that process's
-    seconds, beside the ``simulation`` and ``symbolic`` ones. With ``wait=False`` the study
-    returns once it is simulated and checked, and :meth:`Study.complete` waits for the linear
-    analyses (a report draws the simulation's figures meanwhile).
+    The symbolic conditions and the linear analyses that are not cached are computed in two
+    forked processes (where :func:`ftcanalysis._fork.can_fork`) while this one simulates: the
+    checks (SymPy) from the start, the linear analyses (python-control) once the first scenario
+    is simulated. The documents do not depend on where they were computed, and the
+    ``symbolic`` and ``linear`` timings are then those processes' seconds, beside the
+    ``simulation`` one. With ``wait=False`` the study returns once it is simulated, and
+    :meth:`Study.complete` waits for the checks and the linear analyses (a report draws the
+    simulation's figures meanwhile).
 
     Parameters
     ----------
@@ -160,15 +173,23 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=T
     study = Study(scenarios=list(scenarios), controllers=controllers)
     n = len(study.scenarios)
     linear = functools.partial(_linear, study.scenarios, controllers, use_cache)
+    checks = functools.partial(_checks, study.scenarios, use_cache)
     pending = [i for i in range(n) if not _linear_cached(study, i, use_cache)]
-    collect = None
+    unchecked = [i for i in range(n)
+                 if not (use_cache and is_cached("check", study.scenarios[i]))]
+    collect = collect_checks = None
+    if unchecked and _fork.can_fork():
+        # SymPy needs nothing this process loads to simulate: the checks start at once, on
+        # the core this process leaves idle while it loads numba's compiler context
+        say(f"symbolic conditions of {len(unchecked)} scenarios in a process of its own")
+        collect_checks = _fork.start(checks, [unchecked])
     clock = time.perf_counter
     t = {"simulation": 0.0, "symbolic": 0.0, "linear": 0.0}
     for i, s in enumerate(study.scenarios):
         say(f"[{i + 1}/{n}] {s.name}: simulating {', '.join(controllers)}")
         t0 = clock()
         study.results.append(compare(s, controllers, traces=True, trace_every=TRACE_EVERY))
-        t1 = clock()
+        t["simulation"] += clock() - t0
         if i == 0 and pending and _fork.can_fork():
             # forked once numba's compiler context is loaded (the first call of a compiled
             # function, about 0.6 s of CPU), which the linear analysis would load again, and
@@ -179,13 +200,16 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=T
 
             say(f"linear analysis of {len(pending)} scenarios in a process of its own")
             collect = _fork.start(linear, [pending])
-        say(f"[{i + 1}/{n}] {s.name}: symbolic conditions")
-        study.checks.append(check(s, use_cache=use_cache))
-        t["simulation"] += t1 - t0
-        t["symbolic"] += clock() - t1
     study.timings = t
 
     def finish():
+        docs = dict(zip(unchecked, collect_checks()[0] or ())) if collect_checks else {}
+        rest = [i for i in range(n) if i not in docs]
+        if rest:
+            say(f"symbolic conditions of {len(rest)} scenarios")
+            docs.update(zip(rest, checks(rest)))
+        study.checks = [docs[i][0] for i in range(n)]
+        t["symbolic"] += sum(docs[i][1] for i in range(n))
         done = dict(zip(pending, collect()[0] or ())) if collect else {}
         rest = [i for i in range(n) if i not in done]
         if rest:
