@@ -70,7 +70,7 @@ def _result_parts(result):
 @functools.lru_cache(maxsize=None)
 def _matplotlib_version():
     """The installed matplotlib's version, from its metadata: a report whose figures are all
-    cached does not import matplotlib (0.15-0.2 s)."""
+    cached does not import matplotlib (0.19-0.25 s to import after NumPy and numba)."""
     from importlib.metadata import version
 
     return version("matplotlib")
