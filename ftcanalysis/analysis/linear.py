@@ -595,9 +595,10 @@ def linear_analysis(scenario, controllers=None, cache=None):
         gets ``{"linear_model": False, "note": "no linear model"}`` in ``numbers`` and no
         python-control objects.
     cache : dict, optional
-        Linearisations, margins and cascade limits already computed, keyed by everything they
-        depend on (the vehicle; the loops' numbers): the analyses of several scenarios that
-        share loops (the paper's five share most of them) compute each once.
+        Linearisations, loops (python-control systems, then shared by the analyses), margins
+        and cascade limits already computed, keyed by everything they depend on (the vehicle;
+        the loops' numbers): the analyses of several scenarios that share loops (the paper's
+        five share most of them) compute each once.
 
     Returns
     -------

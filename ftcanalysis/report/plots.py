@@ -534,7 +534,7 @@ def _observer_figure(pool, obs):
     _log_x(ax[0, 0])
     for k, (name, (w, mag, _)) in enumerate(obs.items()):
         ax[0, 0].plot(w, mag, color=("#332288", "#117733")[k % 2],
-                          linestyle=("-", "--")[k % 2], label=f"{name} observer")
+                      linestyle=("-", "--")[k % 2], label=f"{name} observer")
     ax[0, 0].axhline(-3, color="k", linewidth=0.5, linestyle=":")
     ax[0, 0].axvspan(0.3, 0.7, color="#DDCC77", alpha=0.4,
                      label="paper's disturbances (0.3-0.7 rad/s)")
