@@ -140,6 +140,27 @@ def _checks(scenarios, use_cache, indices):
     return out
 
 
+def _in_a_process(compute, indices, say, what):
+    """Start ``compute(indices)`` in a forked process where :func:`ftcanalysis._fork.can_fork`
+    and there is something to compute; returns :func:`_results`'s ``collect`` (or None)."""
+    if not indices or not _fork.can_fork():
+        return None
+    say(f"{what} of {len(indices)} scenarios in a process of its own")
+    return _fork.start(compute, [indices])
+
+
+def _results(collect, indices, n, compute, say, what):
+    """``{i: compute([i])[0]}`` for ``i`` in ``range(n)``: ``indices``' from the forked
+    process of :func:`_in_a_process` (``collect``, or None), the others (and all of them if
+    that process failed) computed here."""
+    done = dict(zip(indices, collect()[0] or ())) if collect else {}
+    rest = [i for i in range(n) if i not in done]
+    if rest:
+        say(f"{what} of {len(rest)} scenarios")
+        done.update(zip(rest, compute(rest)))
+    return done
+
+
 def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=True):
     """Simulate, check and linearise every scenario.
 
@@ -177,12 +198,10 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=T
     pending = [i for i in range(n) if not _linear_cached(study, i, use_cache)]
     unchecked = [i for i in range(n)
                  if not (use_cache and is_cached("check", study.scenarios[i]))]
-    collect = collect_checks = None
-    if unchecked and _fork.can_fork():
-        # SymPy needs nothing this process loads to simulate: the checks start at once, on
-        # the core this process leaves idle while it loads numba's compiler context
-        say(f"symbolic conditions of {len(unchecked)} scenarios in a process of its own")
-        collect_checks = _fork.start(checks, [unchecked])
+    # SymPy needs nothing this process loads to simulate: the checks start at once, on the
+    # core this process leaves idle while it loads numba's compiler context
+    collect_checks = _in_a_process(checks, unchecked, say, "symbolic conditions")
+    collect = None
     clock = time.perf_counter
     t = {"simulation": 0.0, "symbolic": 0.0, "linear": 0.0}
     for i, s in enumerate(study.scenarios):
@@ -198,23 +217,14 @@ def run_study(scenarios, progress=None, use_cache=True, controllers=None, wait=T
             import matplotlib.backends.backend_svg  # noqa: F401
             import matplotlib.figure  # noqa: F401
 
-            say(f"linear analysis of {len(pending)} scenarios in a process of its own")
-            collect = _fork.start(linear, [pending])
+            collect = _in_a_process(linear, pending, say, "linear analysis")
     study.timings = t
 
     def finish():
-        docs = dict(zip(unchecked, collect_checks()[0] or ())) if collect_checks else {}
-        rest = [i for i in range(n) if i not in docs]
-        if rest:
-            say(f"symbolic conditions of {len(rest)} scenarios")
-            docs.update(zip(rest, checks(rest)))
+        docs = _results(collect_checks, unchecked, n, checks, say, "symbolic conditions")
         study.checks = [docs[i][0] for i in range(n)]
         t["symbolic"] += sum(docs[i][1] for i in range(n))
-        done = dict(zip(pending, collect()[0] or ())) if collect else {}
-        rest = [i for i in range(n) if i not in done]
-        if rest:
-            say(f"linear analysis of {len(rest)} scenarios")
-            done.update(zip(rest, linear(rest)))
+        done = _results(collect, pending, n, linear, say, "linear analysis")
         for i in range(n):
             doc, bode, seconds = done[i]
             study.linear.append(doc)
