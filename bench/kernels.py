@@ -15,12 +15,13 @@ README two single-thread processes ran 388 and 419 ns a step together against 38
 alone).
 
 Usage: ``python bench/kernels.py [--against REV] [--sizes 1,100,1000,10000] [--rounds 3]
-[--paired]``
+[--paired] [--no-cold]``
 """
 
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -103,6 +104,7 @@ def main():
     ap.add_argument("--controller", default="ndo-smc")
     ap.add_argument("--paired", action="store_true",
                     help="measure the two trees at the same time, one thread each")
+    ap.add_argument("--no-cold", action="store_true", help="throughput only, no cold start")
     args = ap.parse_args()
     with checkout(args.against, "ftc-bench-kernels-") as (work, old):
         trees = {"this tree": ROOT, args.against[:10]: old}
@@ -114,17 +116,23 @@ def main():
                else "alternating rounds")
         print(f"{args.controller} on paper-fault-accel, dt = 1 ms; best of {args.rounds} "
               f"{how}, scenario-steps per second")
-        print(f"{'n':>7}  " + "  ".join(f"{label:>14}" for label in trees) + "     ratio")
+        print(f"{'n':>7}  " + "  ".join(f"{label:>14}" for label in trees)
+              + "     ratio  (rounds' ratios: median, range)")
         for n in (int(v) for v in args.sizes.split(",")):
             duration = 40.0 if n < 1000 else args.batch_duration
             best = {label: 0.0 for label in trees}
+            ratios = []
             for _ in range(args.rounds):
-                for label, rate in _rates(trees, caches, n, duration, args.controller,
-                                          args.paired).items():
+                rates = _rates(trees, caches, n, duration, args.controller, args.paired)
+                for label, rate in rates.items():
                     best[label] = max(best[label], rate)
+                ratios.append(rates["this tree"] / rates[args.against[:10]])
             a, b = best.values()
             print(f"{n:>7}  " + "  ".join(f"{v:>14,.0f}" for v in best.values())
-                  + f"  {a / b:>8.3f}")
+                  + f"  {a / b:>8.3f}  ({statistics.median(ratios):.3f}, "
+                    f"{min(ratios):.3f}-{max(ratios):.3f})")
+        if args.no_cold:
+            return
         print("\ncold start of simulate (s): empty cache, then the same call with it filled")
         print(f"{'call':<34}" + "".join(f"{label + ' cold':>17}{'warm':>7}" for label in trees))
         for what, arg in (("one controller", "one"), ("pid, smc, ndo-smc in one batch", "all")):

@@ -15,7 +15,7 @@ import math
 import re
 import typing
 
-__all__ = ["ConfigError", "check", "build", "to_dict", "merge", "parse_key", "set_key",
+__all__ = ["ConfigError", "check", "build", "rebuild", "to_dict", "merge", "parse_key", "set_key",
            "format_value", "line_safe", "to_toml", "describe_keys"]
 
 
@@ -222,6 +222,15 @@ def build(cls, data):
             continue
         kwargs[f.name] = _build_value(hints[f.name], data[key])
     return cls(**kwargs)
+
+
+def rebuild(obj, data, keys):
+    """``obj`` (an instance of a dataclass that :func:`build` made) with the top-level ``keys``
+    of its table ``data`` built again: what ``build(type(obj), data)`` gives when ``data``
+    differs from ``obj``'s table in those keys only (each of them in ``data``)."""
+    hints, fields = _fields(type(obj))
+    return dataclasses.replace(obj, **{fields[key].name: _build_value(
+        hints[fields[key].name], data[key]) for key in keys})
 
 
 def _build_value(tp, value):

@@ -560,3 +560,30 @@ def test_ecdf_steps_thin_a_large_sample_within_a_step_of_the_full_ecdf():
     exact = np.arange(1, len(full) + 1) / len(full)
     drawn = y[np.searchsorted(x, full, side="right") - 1]
     assert np.max(np.abs(drawn - exact)) <= 1 / 799
+
+
+def test_a_case_built_from_the_base_scenario_equals_the_case_built_whole(tmp_path):
+    """Workers build a case's scenario from the base's, rebuilding only the tables its axes
+    touch (``case_scenario``): the same scenario as building the case's whole table, for every
+    case and seed, and the base table is left as it was."""
+    import copy
+
+    from ftcanalysis._config import build
+    from ftcanalysis.batch.spec import case_scenario, case_table
+    from ftcanalysis.scenarios import Scenario
+
+    gains = (SMALL.format(duration=1.0, n=3).replace('controllers = ["pid", "smc", "ndo-smc"]',
+                                                     'controllers = ["ndo-smc"]')
+             + '"controllers.ndo-smc.position.c" = [1.0, 2.5]\n"dt" = [0.001, 0.002]\n')
+    specs = [load_sweep(ROOT / "sweeps" / f"{name}.toml")
+             for name in ("roll-effectiveness", "bias-grid", "monte-carlo")]
+    specs += [load_sweep(write(tmp_path, SMALL.format(duration=1.0, n=3))),
+              load_sweep(write(tmp_path, gains, "gains.toml"))]
+    assert "controllers.ndo-smc.position.c" in specs[-1].axis_keys
+    for spec in specs:
+        before = copy.deepcopy(spec.base)
+        whole = build(Scenario, spec.base)
+        for case, seed, _ in spec.runs():
+            table = case_table(spec.base, spec.axis_keys, spec.cases[case], seed)
+            assert case_scenario(whole, table, spec.axis_keys) == build(Scenario, table)
+        assert spec.base == before

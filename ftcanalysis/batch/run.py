@@ -19,6 +19,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 
@@ -29,7 +30,7 @@ from ..controllers import plugin_paths
 from ..metrics import METRIC_NAMES
 from ..scenarios import Scenario
 from ..simulator import simulate
-from .spec import case_table
+from .spec import case_scenario, case_table
 from .store import ResultStore, StoreError, store_lock
 from .summary import summarize
 
@@ -95,10 +96,11 @@ def run_chunk(base, axis_keys, items, threads=1, plugins=(), progress=None):
     previous = numba.get_num_threads()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     try:
-        built = {}
+        built, whole = {}, build(Scenario, base)
         for case, seed, _, values in items:
             if (case, seed) not in built:
-                built[case, seed] = build(Scenario, case_table(base, axis_keys, values, seed))
+                built[case, seed] = case_scenario(whole, case_table(base, axis_keys, values,
+                                                                    seed), axis_keys)
         scenarios = [built[case, seed] for case, seed, _, _ in items]
         names = [it[2] for it in items]
         # runs of one composition next to each other (stable: in the chunk's order otherwise)
@@ -212,6 +214,16 @@ def _unguarded_main():
     return "__name__" not in text
 
 
+def _import_the_summary_modules(html):
+    """Import what the summary and the page need after the runs (SciPy's statistics about
+    1.2 s, matplotlib's figure modules about 0.7 s), while a sweep's workers run."""
+    import scipy.stats  # noqa: F401
+
+    if html:
+        import matplotlib.backends.backend_svg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+
+
 def _run_local(spec, chunks, write, bar, plugins):
     progress = None if bar is None else bar.update
     for chunk in chunks:
@@ -250,7 +262,6 @@ def _drain(queue, bar, stop):
 
 def _run_process(spec, chunks, write, bar, workers, plugins):
     import multiprocessing
-    import threading
 
     # spawn, not fork: numba's thread pool in this process must not be forked
     context = multiprocessing.get_context("spawn")
@@ -484,8 +495,16 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         todo = [r for r in spec.runs() if r not in done]
         bar = _progress(len(todo), progress)
 
+        importer = None
+
         def write(rows, bar):
-            nonlocal written
+            nonlocal written, importer
+            if importer is None and executor != "local":
+                # the workers have started: this process, which waits for them, imports what
+                # comes after the runs meanwhile
+                importer = threading.Thread(target=_import_the_summary_modules, args=(html,),
+                                            daemon=True, name="ftc-imports")
+                importer.start()
             t = time.perf_counter()
             store.add(rows)
             written = True
@@ -507,6 +526,8 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
             else:
                 _run_dask(spec, chunks, write, bar, workers, scheduler, plugins)
         finally:
+            if importer is not None:
+                importer.join()
             if bar is not None:
                 bar.close()
         timings["running"] = time.perf_counter() - t0

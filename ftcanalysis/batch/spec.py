@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .._config import (ConfigError, build, check, format_value, line_safe, parse_key,
-                       read_toml_file, set_key)
+                       read_toml_file, rebuild, set_key)
 from ..controllers import (
     controller_names,
     is_registered,
@@ -29,8 +29,8 @@ from ..controllers import (
 )
 from ..scenarios import BUILTINS, Scenario, _cross_check, _scenario_dict
 
-__all__ = ["SweepSpec", "load_sweep", "case_table", "AXIS_FORMS", "MAX_RUNS", "SWEEP_KEYS",
-           "shipped_sweeps", "resolve_sweep"]
+__all__ = ["SweepSpec", "load_sweep", "case_table", "case_scenario", "touched_tables",
+           "AXIS_FORMS", "MAX_RUNS", "SWEEP_KEYS", "shipped_sweeps", "resolve_sweep"]
 
 AXIS_FORMS = ("linspace", "logspace", "values")
 _SLUG = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
@@ -123,12 +123,33 @@ class SweepSpec:
 
 
 def case_table(base, axis_keys, values, seed):
-    """Scenario table of a sweep's base with one case's axis values and a seed."""
-    data = copy.deepcopy(base)
+    """Scenario table of a sweep's base with one case's axis values and a seed.
+
+    The top-level tables the axis keys lie in are copies; the others are ``base``'s own (a
+    copy of the whole base cost three quarters of a case's table and scenario): read the
+    table, never change it in place.
+    """
+    data = dict(base)
+    for top in touched_tables(axis_keys):
+        if top in data:
+            data[top] = copy.deepcopy(data[top])
     for key, value in zip(axis_keys, values):
         set_key(data, parse_key(key), value)
     data["seed"] = seed
     return data
+
+
+def touched_tables(axis_keys):
+    """The top-level keys of a scenario table that ``axis_keys`` (key paths) lie in, in order."""
+    return tuple(dict.fromkeys(parse_key(key)[0] for key in axis_keys))
+
+
+def case_scenario(base_scenario, table, axis_keys):
+    """The :class:`~ftcanalysis.scenarios.Scenario` of a case's ``table``
+    (:func:`case_table`), given ``base_scenario``, the sweep's base table built: only the
+    tables the axis keys lie in and the seed are built again (the same scenario as building
+    the whole table)."""
+    return rebuild(base_scenario, table, touched_tables(axis_keys) + ("seed",))
 
 
 def _overlapping_axes(source, axes):
