@@ -216,7 +216,7 @@ def _unguarded_main():
 
 def _import_the_summary_modules(html):
     """Import what the summary and the page need after the runs (SciPy's statistics about
-    1.2 s, matplotlib's figure modules about 0.7 s), while a sweep's workers run."""
+    1.2 s, matplotlib's figure modules about 0.7 s), while a sweep's last workers run."""
     import scipy.stats  # noqa: F401
 
     if html:
@@ -495,13 +495,14 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         todo = [r for r in spec.runs() if r not in done]
         bar = _progress(len(todo), progress)
 
-        importer = None
+        importer, left = None, len(todo)
 
         def write(rows, bar):
-            nonlocal written, importer
-            if importer is None and executor != "local":
-                # the workers have started: this process, which waits for them, imports what
-                # comes after the runs meanwhile
+            nonlocal written, importer, left
+            left -= len(rows)
+            if importer is None and executor != "local" and left <= tail:
+                # the last chunks: a core is idle, on which this process, waiting for the
+                # workers, imports what comes after the runs
                 importer = threading.Thread(target=_import_the_summary_modules, args=(html,),
                                             daemon=True, name="ftc-imports")
                 importer.start()
@@ -515,6 +516,7 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
         if chunk_size is None:
             chunk_size = default_chunk(len(todo), 1 if executor == "local" else workers)
         chunks = _chunks(spec, todo, max(1, int(chunk_size)))
+        tail = max(1, int(chunk_size)) * (workers - 1)     # runs of the chunks in flight
         plugins = plugin_paths(spec.controllers)
         try:
             if executor == "local":
