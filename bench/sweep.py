@@ -7,9 +7,10 @@ printed from the process executor's rate.
 
 With ``--against REV``, the same sweep as ``ftc sweep`` runs it (the process executor, the
 summary, the CSV and the page) with this tree and with another revision (a ``git worktree``),
-alternately in fresh interpreters, ``--rounds`` times each: wall time, the time of the runs and
-the time after them (summary, CSV, page), and whether the two ``results.csv`` are the same bytes.
-Each tree compiles its kernels into a cache folder of its own first.
+alternately in fresh interpreters, ``--rounds`` times each: the wall time of ``run_sweep``, the
+time of the runs and the time after them (summary, CSV, page), and whether the two
+``results.csv`` are the same bytes. Each tree compiles its kernels into a cache folder of its
+own first.
 
 Usage: ``python bench/sweep.py [--runs 960] [--duration 40] [--dask]``,
 ``python bench/sweep.py --against REV [--runs 10002] [--duration 40] [--rounds 2]``
@@ -71,8 +72,8 @@ def against(rev, runs, duration, rounds):
         short = work / "short.toml"
         short.write_text(SWEEP.format(duration=0.01, cases=1))
         caches = {label: work / f"cache-{k}" for k, label in enumerate(trees)}
-        for label, tree in trees.items():          # the kernels compiled, not timed
-            _run_tree(tree, short, work / f"short-{len(label)}", caches[label])
+        for k, (label, tree) in enumerate(trees.items()):      # kernels compiled, not timed
+            _run_tree(tree, short, work / f"short-{k}", caches[label])
         print(f"{3 * max(1, runs // 3)} runs of {duration:g} s flights (PID, SMC, NDO-SMC on "
               "paper-fault-accel), --executor process, alternating")
         print(f"{'round':>5}  {'tree':<12} {'wall[s]':>8} {'runs[s]':>8} {'after[s]':>9}")
