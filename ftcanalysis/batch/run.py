@@ -515,8 +515,9 @@ def run_sweep(spec, out_dir, executor="local", workers=None, scheduler=None, res
 
         if chunk_size is None:
             chunk_size = default_chunk(len(todo), 1 if executor == "local" else workers)
-        chunks = _chunks(spec, todo, max(1, int(chunk_size)))
-        tail = max(1, int(chunk_size)) * (workers - 1)     # runs of the chunks in flight
+        chunk_size = max(1, int(chunk_size))
+        chunks = _chunks(spec, todo, chunk_size)
+        tail = chunk_size * (workers - 1)       # runs of the chunks in flight on the others
         plugins = plugin_paths(spec.controllers)
         try:
             if executor == "local":

@@ -414,7 +414,7 @@ def load_sweep(path):
                      failure_threshold=float(data.get("failure_threshold", 0.5)),
                      cases=cases, text=text)
     # cross-field checks (dt against duration): every case when an axis changes either
-    timing = any(k.split(".")[0].split("[")[0] in ("dt", "duration") for k in spec.axis_keys)
+    timing = any(top in ("dt", "duration") for top in touched_tables(spec.axis_keys))
     for case in range(len(cases)) if timing else range(min(1, len(cases))):
         found = _cross_check(build(Scenario, spec.scenario_dict(case, spec.seed)))
         if found:
