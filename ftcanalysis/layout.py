@@ -112,7 +112,7 @@ class Layout:
             raise TypeError("pack needs a layout built with Layout.of")
         values = []
         for obj in instances:
-            _leaf_values(obj, values)
+            _leaf_values(obj, _plan(type(obj)), values)
         if len(values) != self.size:
             raise ValueError(f"expected values for {self.size} slots, got {len(values)}")
         return np.array([convert(v) for convert, v in zip(self._converters, values)],
@@ -120,24 +120,27 @@ class Layout:
 
 
 @functools.cache
-def _field_names(tp):
-    """Field names of a dataclass type (None for anything else), looked up once a type: a
-    batch packs the same few types for every run."""
-    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
-        return tuple(f.name for f in dataclasses.fields(tp))
-    return None
+def _plan(tp):
+    """How to read the leaves of a dataclass type, in the order :meth:`Layout.of` flattens
+    them: per field its name, the plan of its nested dataclass type (or None) and whether it
+    is a tuple. Made once a type: a batch packs the same few types for every run."""
+    hints = typing.get_type_hints(tp)
+    return tuple((f.name, _plan(hints[f.name]) if dataclasses.is_dataclass(hints[f.name])
+                  else None, typing.get_origin(hints[f.name]) is tuple)
+                 for f in dataclasses.fields(tp))
 
 
-def _leaf_values(obj, out):
-    """Append the leaf values of ``obj`` (nested dataclasses and tuples flattened) to ``out``."""
-    names = _field_names(type(obj))
-    if names is not None:
-        for name in names:
-            _leaf_values(getattr(obj, name), out)
-    elif isinstance(obj, tuple):
-        out.extend(obj)
-    else:
-        out.append(obj)
+def _leaf_values(obj, plan, out):
+    """Append the leaf values of ``obj`` (nested dataclasses and tuples flattened, as its
+    type's ``plan`` says) to ``out``."""
+    for name, nested, is_tuple in plan:
+        value = getattr(obj, name)
+        if nested is not None:
+            _leaf_values(value, nested, out)
+        elif is_tuple:
+            out.extend(value)
+        else:
+            out.append(value)
 
 
 def _converter(tp, meta):

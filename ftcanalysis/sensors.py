@@ -60,8 +60,8 @@ class SensorSpec:
 
     def pack(self, dt_control, seed):
         """The :data:`SENSORS` vector: per measured state its index, noise, bias and delay in
-        control periods; the generator's seed."""
-        values = {"seed": float(sensor_seed(seed)), "rows": 1.0}
+        control periods; the generator's seed (0 when no sensor is on: no generator runs)."""
+        values = {"seed": float(sensor_seed(seed)) if self.on else 0.0, "rows": 1.0}
         k = 0
         for table, states in MEASURED.items():
             axes = getattr(self, table)

@@ -224,35 +224,74 @@ class SimResult:
                 f"{'' if self.traces is None else ', with traces'}.</p>")
 
 
+def _shared(items, key, make):
+    """``[make(item) for item in items]``, each made once per distinct ``key(item)``.
+
+    A batch's runs share most of their parts: identical runs are often one object, and a
+    sweep's cases are built from one base scenario and share every table their axes do not
+    touch (:func:`ftcanalysis.batch.spec.case_scenario`). Keys of ``id``s are safe because
+    ``items`` holds their objects for the call, and the parts are frozen dataclasses: the same
+    object packs to the same numbers. The values made are shared: read them, never change them
+    in place.
+    """
+    made, out = {}, []
+    for item in items:
+        k = key(item)
+        if k not in made:
+            made[k] = make(item)
+        out.append(made[k])
+    return out
+
+
+def _tables(scenarios):
+    """The runs' disturbance terms (:func:`~ftcanalysis.disturbances.terms`); the seed draws
+    only a noise disturbance's terms."""
+    def key(s):
+        noisy = any(d.kind == "noise" for d in s.disturbances)
+        return id(s.disturbances), s.disturbance_scale, s.seed if noisy else None
+    return _shared(scenarios, key, lambda s: terms(s.scaled_disturbances, s.seed))
+
+
 def _pack(scenarios, cls, tables=None, signalled=None):
     """Kernel arrays of runs that share the controller class ``cls``.
 
     ``tables``: the runs' disturbance terms (computed when omitted); the runs ``signalled``
     (a boolean mask) read theirs from a precomputed signal instead and get an empty table.
+    Each part is packed once per distinct object (:func:`_shared`).
     """
     n = len(scenarios)
     if tables is None:
-        tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
+        tables = _tables(scenarios)
     n_terms = max(1, max(len(t) for t in tables))
     table = np.zeros((n, n_terms, N_TERM_FIELDS))
     table[:, :, TERM["start"]] = np.inf   # padding rows never start
     for r, t in enumerate(tables):
         if signalled is None or not signalled[r]:
             table[r, :len(t)] = t
+
+    def packed(key, make):
+        return np.array(_shared(scenarios, key, make))
+
+    def every(name):
+        return [getattr(s, name) for s in scenarios]
+
     return dict(
         x0=np.zeros((n, N_STATES)),
-        veh=np.array([s.vehicle.pack() for s in scenarios]),
-        fp=np.array([s.faults.pack(s.vehicle) for s in scenarios]),
-        tp=np.array([s.trajectory.pack() for s in scenarios]),
-        p=np.array([cls.pack(s) for s in scenarios]).reshape(n, cls.layout().size),
+        veh=packed(lambda s: id(s.vehicle), lambda s: s.vehicle.pack()),
+        fp=packed(lambda s: (id(s.faults), id(s.vehicle)), lambda s: s.faults.pack(s.vehicle)),
+        tp=packed(lambda s: id(s.trajectory), lambda s: s.trajectory.pack()),
+        p=packed(id, cls.pack).reshape(n, cls.layout().size),
         table=table,
-        lim=np.array([LIMITS.pack(s.divergence) for s in scenarios]),
-        dt=np.array([s.dt for s in scenarios]),
-        n_steps=np.array([s.n_steps for s in scenarios], dtype=np.int64),
-        control_every=np.array([s.control_every for s in scenarios], dtype=np.int64),
-        transient=np.array([s.steady_from for s in scenarios]),
-        sp=np.array([s.sensors.pack(s.dt * s.control_every, s.seed) for s in scenarios]),
-        wp=np.array([s.wind.pack(s.seed) for s in scenarios]),
+        lim=packed(lambda s: id(s.divergence), lambda s: LIMITS.pack(s.divergence)),
+        dt=np.array(every("dt")),
+        n_steps=np.array(every("n_steps"), dtype=np.int64),
+        control_every=np.array(every("control_every"), dtype=np.int64),
+        transient=np.array(every("steady_from")),
+        sp=packed(lambda s: (id(s.sensors), s.dt * s.control_every,
+                            s.seed if s.sensors.on else None),
+                  lambda s: s.sensors.pack(s.dt * s.control_every, s.seed)),
+        wp=packed(lambda s: (id(s.wind), s.seed if s.wind.on else None),
+                  lambda s: s.wind.pack(s.seed)),
     )
 
 
@@ -274,8 +313,8 @@ def _signals(scenarios, tables, budget=None):
     budget = SIGNAL_BUDGET if budget is None else budget
     n = len(scenarios)
     base, stride = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-    keys = [(t.tobytes(), s.trajectory.pack().tobytes(), s.dt)
-            for s, t in zip(scenarios, tables)]
+    paths = _shared(scenarios, lambda s: id(s.trajectory), lambda s: s.trajectory.pack())
+    keys = [(t.tobytes(), tp.tobytes(), s.dt) for s, t, tp in zip(scenarios, tables, paths)]
     steps, users = {}, {}
     for key, s in zip(keys, scenarios):
         steps[key] = max(steps.get(key, 0), s.n_steps)
@@ -286,8 +325,7 @@ def _signals(scenarios, tables, budget=None):
             continue
         if key not in index and (length + steps[key] + 1) * SIGNAL.size * 8 <= budget:
             index[key] = length
-            blocks.append(signal(tables[r], scenarios[r].trajectory.pack(), scenarios[r].dt,
-                                 steps[key]))
+            blocks.append(signal(tables[r], paths[r], scenarios[r].dt, steps[key]))
             length += steps[key] + 1
         if key in index:
             base[r], stride[r] = index[key], 1
@@ -427,7 +465,9 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     trace_every = int(trace_every)
     if traces is None:
         traces = n <= AUTO_TRACE_RUNS
-    compositions = [composition_of(s, c) for s, c in zip(scenarios, controllers)]
+    compositions = _shared(zip(scenarios, controllers),
+                           lambda sc: (id(sc[0].sensors), id(sc[0].vehicle), id(sc[0].wind), sc[1]),
+                           lambda sc: composition_of(*sc))
     names = trace_names(controllers, set(compositions))
     column = {c: j for j, c in enumerate(names)}
     n_steps = np.array([s.n_steps for s in scenarios], dtype=np.int64)
@@ -447,7 +487,7 @@ def simulate(scenarios, controller, traces=None, trace_every=10):
     groups = {}
     for i, comp in enumerate(compositions):
         groups.setdefault(comp, []).append(i)
-    tables = [terms(s.scaled_disturbances, s.seed) for s in scenarios]
+    tables = _tables(scenarios)
     sig_base, sig_stride, sig_table = _signals(scenarios, tables)   # one for every composition
     calls = []
     for comp, idx in groups.items():

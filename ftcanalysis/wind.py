@@ -56,9 +56,9 @@ class WindSpec:
 
     def pack(self, seed):
         """The :data:`WIND` vector (kind as its index in :data:`WIND_KINDS`; the generator's
-        seed from the scenario's ``seed``)."""
+        seed from the scenario's ``seed``, 0 in still air: no generator runs)."""
         values = {"kind": WIND_KINDS.index(self.kind), "V": self.airspeed,
-                  "seed": float(sensor_seed(seed))}
+                  "seed": float(sensor_seed(seed)) if self.on else 0.0}
         for i, axis in enumerate(("u", "v", "w")):
             values[f"mean_{i}"] = self.mean[i]
             values[f"sigma_{axis}"] = self.sigma[i]

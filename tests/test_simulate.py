@@ -348,3 +348,34 @@ def test_a_runs_numbers_do_not_depend_on_its_lane_or_its_neighbours(stages):
     assert many.status[11] == alone.status[0] and many.t_end[11] == alone.t_end[0]
     for k in METRIC_NAMES:
         assert np.array_equal(many.metrics[k][11], alone.metrics[k][0], equal_nan=True), k
+
+
+def test_a_batch_packs_every_run_as_it_packs_alone():
+    """A batch packs each part once per distinct object and shares the rows
+    (``simulator._shared``): every run's packed arrays must equal those of the run packed alone,
+    for runs that are one object, share all but one table, or differ only in their seed with
+    the seeded parts (sensor noise, wind, a noise disturbance) on or off."""
+    from dataclasses import replace
+
+    from ftcanalysis.controllers import get_controller
+    from ftcanalysis.disturbances import TERM, Disturbance
+    from ftcanalysis.simulator import _pack
+
+    base = load_scenario("paper-fault-accel")
+    noise = replace(base, disturbances=(Disturbance(channel="y", kind="noise", amplitude=0.2),))
+    runs = [base, base, replace(base, faults=replace(base.faults, rho=(1.0, 0.5, 1.0, 1.0))),
+            replace(base, dt=0.002)]
+    for seeded in (base, noise, load_scenario("noisy-helix"), load_scenario("gusty-hover")):
+        runs += [replace(seeded, seed=k) for k in (3, 4, 3)]
+    cls = get_controller("ndo-smc")
+    batch = _pack(runs, cls)
+    for r, s in enumerate(runs):
+        alone = _pack([s], cls)
+        for key, value in alone.items():
+            got = batch[key][r]
+            if key == "table":      # the batch pads every table to its longest
+                assert np.all(np.isinf(got[len(value[0]):, TERM["start"]])), r
+                got = got[:len(value[0])]
+            np.testing.assert_array_equal(got, value[0], err_msg=f"run {r}: {key}")
+    assert not np.array_equal(batch["sp"][4 + 6], batch["sp"][4 + 7])     # seeds 3 and 4
+    assert not np.array_equal(batch["table"][4 + 3], batch["table"][4 + 4])
