@@ -53,3 +53,27 @@ def test_the_wheels_build_step_imports_only_build_requirements():
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-2000:]
     assert int(p.stdout.split()[-1]) >= 12, p.stdout
+
+
+def test_an_installed_wheel_ships_the_compiled_kernels():
+    """When the suite runs against an installed wheel (CI: ``pip install '.[test]'``, then the
+    tests from the checkout), that wheel carries the built-in kernels compiled for these
+    sources, as every fresh install must (``docs/performance.md``, "Kernels shipped compiled").
+    An editable install or a bare checkout has no installed copy; ``FTC_BUNDLE=0`` builds
+    without kernels on purpose."""
+    import os
+    from importlib import metadata
+
+    import pytest
+
+    from ftcanalysis import _bundle
+
+    copies = {Path(d.locate_file("ftcanalysis")).resolve()
+              for d in metadata.distributions(name="ftcanalysis")}
+    installed = [c for c in copies if (c / "__init__.py").is_file() and c != ROOT / "ftcanalysis"]
+    if not installed or os.environ.get("FTC_BUNDLE") == "0":
+        pytest.skip("no installed wheel of the package (an editable install or the checkout)")
+    for copy in installed:
+        shipped = _bundle._load_manifest(copy / "compiled")
+        assert shipped, (f"{copy}: the wheel ships no kernels compiled for these sources "
+                         "(`pip wheel -v --no-deps .` shows why its build step failed)")
