@@ -1,10 +1,14 @@
 """What ``pip install .`` needs to build the wheel it installs."""
 
+import os
 import re
 import subprocess
 import sys
 import tomllib
+from importlib import metadata
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,11 +65,6 @@ def test_an_installed_wheel_ships_the_compiled_kernels():
     sources, as every fresh install must (``docs/performance.md``, "Kernels shipped compiled").
     An editable install or a bare checkout has no installed copy; ``FTC_BUNDLE=0`` builds
     without kernels on purpose."""
-    import os
-    from importlib import metadata
-
-    import pytest
-
     from ftcanalysis import _bundle
 
     copies = {Path(d.locate_file("ftcanalysis")).resolve()
