@@ -13,6 +13,7 @@ import warnings
 
 import numba
 from numba.core import config
+from numba.core.registry import CPUDispatcher
 
 from . import _bundle
 from ._cache import cache_dir
@@ -28,13 +29,32 @@ def njit(func=None, internal=False, **options):
     """Compiled helper (not cached on its own; compiled into the kernels that call it).
 
     Use as ``@njit``, ``@njit(internal=True)`` for a helper that only compiled code calls (no
-    CPython wrapper is generated for it: about 60 ms less compilation each) or with numba's
+    CPython wrapper is generated for it: about 60 ms less compilation each; a call from Python
+    raises ``TypeError``, its ``py_func`` is the plain Python function) or with numba's
     options (``@njit(inline="always")``); the toolkit's ``nogil`` and NumPy error model apply.
     """
     if internal:
         options["no_cpython_wrapper"] = True
-    decorate = numba.njit(cache=False, nogil=True, error_model="numpy", **options)
+    jit = numba.njit(cache=False, nogil=True, error_model="numpy", **options)
+
+    def decorate(f):
+        dispatcher = jit(f)
+        if internal:
+            dispatcher.__class__ = _CompiledOnly
+        return dispatcher
+
     return decorate if func is None else decorate(func)
+
+
+class _CompiledOnly(CPUDispatcher):
+    """A helper compiled without a CPython wrapper (``njit(internal=True)``): numba would call
+    it from Python through a wrapper it does not have, and the interpreter crashed; a call from
+    Python raises instead. Compiled callers call it as before (numba types it as a dispatcher)."""
+
+    def __call__(self, *args, **kwargs):
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+        raise TypeError(f"{name} is compiled for compiled callers only: call it from an @njit "
+                        f"function, or call {name}.py_func (plain Python)")
 
 
 def _cache_dir():

@@ -108,3 +108,37 @@ def test_switching_functions():
     assert [switch(s, 0, 0.1) for s in (-2.0, 0.0, 0.03)] == [-1.0, 0.0, 1.0]
     assert [switch(s, 1, 0.1) for s in (-2.0, 0.05, 0.3)] == [-1.0, pytest.approx(0.5), 1.0]
     assert switch(0.05, 2, 0.1) == pytest.approx(np.tanh(0.5), rel=1e-15)
+
+
+_CALL_EVERY_HELPER = r"""
+import importlib, pkgutil, sys
+import ftcanalysis
+from numba.core.dispatcher import Dispatcher
+called = 0
+for info in pkgutil.walk_packages(ftcanalysis.__path__, "ftcanalysis."):
+    if info.name.endswith(("__main__", "_docs")):
+        continue
+    module = importlib.import_module(info.name)
+    for name, obj in sorted(vars(module).items()):
+        if isinstance(obj, Dispatcher) and obj.targetoptions.get("no_cpython_wrapper"):
+            try:
+                obj()
+            except TypeError as exc:
+                assert "compiled for compiled callers only" in str(exc), (name, exc)
+                called += 1
+print(called)
+"""
+
+
+def test_helpers_without_a_python_wrapper_say_so_when_python_calls_them():
+    """``njit(internal=True)`` helpers have no CPython wrapper (less compilation); numba's call
+    of one from Python crashed the interpreter (``components.drift_terms``, exported for
+    plugin authors, among them). Each must raise a TypeError that says how to call it; run in
+    a subprocess, so that a crash fails this test instead of ending the suite."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", _CALL_EVERY_HELPER], capture_output=True,
+                       text=True)
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+    assert int(p.stdout.split()[-1]) >= 15, p.stdout
