@@ -1,5 +1,8 @@
 """Faults, disturbances, trajectories, allocation and switching against closed forms."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -135,9 +138,6 @@ def test_helpers_without_a_python_wrapper_say_so_when_python_calls_them():
     of one from Python crashed the interpreter (``components.drift_terms``, exported for
     plugin authors, among them). Each must raise a TypeError that says how to call it; run in
     a subprocess, so that a crash fails this test instead of ending the suite."""
-    import subprocess
-    import sys
-
     p = subprocess.run([sys.executable, "-c", _CALL_EVERY_HELPER], capture_output=True,
                        text=True)
     assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
