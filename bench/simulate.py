@@ -11,14 +11,19 @@ forward-Euler state update divided by ``dt`` is its state derivative.
 
 With ``--compositions``, the throughput of every composition of the stages (measurement ideal /
 sensors, actuator virtual / rotors, environment still / wind) at n = 1,000, side by side with the
-default composition in the same run.
+default composition in the same run: ``--rounds`` rounds, each timing every composition once in
+turn; the best rate of each, its ratio to the default's best, and the median and range of the
+rounds' own ratios (each against the default of the same round). With ``--paired``, each
+composition and the default at the same time, one core each (``--rounds`` windows of 2 s):
+the median and every window's ratio of their steps a second.
 
 Usage: ``python bench/simulate.py [--sizes 1,100,1000,10000] [--batch-duration 4]
-[--compositions]``
+[--compositions] [--paired] [--rounds 6]``
 """
 
 import argparse
 import json
+import statistics
 import time
 
 import numpy as np
@@ -57,19 +62,72 @@ STAGES = {"sensors": _set("sensors.", BUILTINS["noisy-helix"][1]["sensors"]), "r
           "wind": _set("wind.", BUILTINS["gusty-hover"][1]["wind"])}
 
 
-def composition_rates(n, duration, repeats=2):
-    """``(stages on, rate, rate / default rate)`` of every composition of :data:`STAGES`."""
+def composition_rates(n, duration, rounds=6):
+    """``(stages on, best rate, best rate / default's best, rounds' ratios)`` of every
+    composition of :data:`STAGES`: ``rounds`` rounds, each timing every composition once in
+    turn, so that a round's ratio compares batches run within seconds of each other (the
+    machine's speed drifts by tens of per cent over minutes)."""
     import itertools
 
     combos = [c for k in range(len(STAGES) + 1) for c in itertools.combinations(STAGES, k)]
     for combo in combos:      # compile (or load) every kernel first
         simulate(load_scenario(SCENARIO, ["duration=0.1", *_overrides(combo)]), CONTROLLER)
-    best = {}
-    for _ in range(repeats):   # alternate, best of each
+    rates = {combo: [] for combo in combos}
+    for _ in range(rounds):
         for combo in combos:
-            rate, _ = batch_rate(n, duration, 1, _overrides(combo))
-            best[combo] = max(best.get(combo, 0.0), rate)
-    return [(combo, best[combo], best[combo] / best[()]) for combo in combos]
+            rates[combo].append(batch_rate(n, duration, 1, _overrides(combo))[0])
+    best = {combo: max(r) for combo, r in rates.items()}
+    return [(combo, best[combo], best[combo] / best[()],
+             [a / b for a, b in zip(rates[combo], rates[()])]) for combo in combos]
+
+
+def paired_composition_ratios(runs, duration, windows=4, seconds=2.0):
+    """``(stages on, median ratio, ratios)`` of every composition of :data:`STAGES` against the
+    default, measured *at the same time*: in each window two threads, one core each, simulate
+    batches of ``runs`` flights of ``duration`` s, one the default and one the composition, for
+    ``seconds``; a window's ratio is the composition's steps a second over the default's in it.
+    Both sides see the same state of the machine (whose speed drifts by tens of per cent from
+    one second to the next), which alternating rounds do not."""
+    import itertools
+    import threading
+
+    import numba
+
+    combos = [c for k in range(len(STAGES) + 1) for c in itertools.combinations(STAGES, k)]
+    batches = {c: [load_scenario(SCENARIO, [f"duration={duration}", *_overrides(c)])] * runs
+               for c in combos}
+    for batch in batches.values():          # compile (or load) every kernel first
+        simulate(batch[:1], CONTROLLER, traces=False)
+
+    def rate(batch, start, deadline, out):
+        numba.set_num_threads(1)            # this thread's batches on one core
+        steps = seconds_spent = 0.0
+        start.wait()
+        while time.perf_counter() < deadline[0]:
+            t0 = time.perf_counter()
+            result = simulate(batch, CONTROLLER, traces=False)
+            t1 = time.perf_counter()
+            if t1 <= deadline[0]:            # only batches that ran while the other side ran
+                steps += _steps(result)
+                seconds_spent += t1 - t0
+        out.append(steps / seconds_spent if seconds_spent else float("nan"))
+
+    out = []
+    for combo in combos[1:]:
+        ratios = []
+        for _ in range(windows):
+            start, deadline, rates = threading.Barrier(3), [0.0], ([], [])
+            threads = [threading.Thread(target=rate, args=(batches[c], start, deadline, r))
+                       for c, r in zip(((), combo), rates)]
+            for t in threads:
+                t.start()
+            deadline[0] = time.perf_counter() + seconds
+            start.wait()
+            for t in threads:
+                t.join()
+            ratios.append(rates[1][0] / rates[0][0])
+        out.append((combo, statistics.median(ratios), ratios))
+    return out
 
 
 def _overrides(combo):
@@ -133,6 +191,10 @@ def main():
     ap.add_argument("--skip-references", action="store_true")
     ap.add_argument("--compositions", action="store_true",
                     help="also every composition of the stages at n = 1,000")
+    ap.add_argument("--paired", action="store_true",
+                    help="also every composition against the default at the same time")
+    ap.add_argument("--rounds", type=int, default=6,
+                    help="rounds of the compositions (each times every composition once)")
     args = ap.parse_args()
     simulate(load_scenario(SCENARIO, ["duration=0.1"]), CONTROLLER)   # compile / load cache
 
@@ -150,11 +212,22 @@ def main():
         print(f"{n:>7}  {duration:>11g}  {wall:>8.3f}  {rate:>16,.0f}  {with_rotors:>16,.0f}  "
               f"{with_rotors / rate:>6.3f}")
     if args.compositions:
-        print(f"\nevery composition, n = 1,000, {args.batch_duration:g} s flights, best of 2 "
-              "alternating rounds")
-        print(f"{'stages on':<24} {'scenario-steps/s':>16}  {'/ default':>9}")
-        for combo, rate, ratio in composition_rates(1000, args.batch_duration):
-            print(f"{' + '.join(combo) or 'none (default)':<24} {rate:>16,.0f}  {ratio:>9.3f}")
+        print(f"\nevery composition, n = 1,000, {args.batch_duration:g} s flights, "
+              f"{args.rounds} rounds, each timing every composition once in turn")
+        print(f"{'stages on':<24} {'best steps/s':>13}  {'/ default':>9}  "
+              f"{'rounds: median':>14}  {'range':>11}")
+        for combo, rate, ratio, rounds in composition_rates(1000, args.batch_duration,
+                                                            args.rounds):
+            print(f"{' + '.join(combo) or 'none (default)':<24} {rate:>13,.0f}  {ratio:>9.3f}  "
+                  f"{statistics.median(rounds):>14.3f}  {min(rounds):.3f}-{max(rounds):.3f}")
+    if args.paired:
+        print(f"\nevery composition against the default at the same time (two threads, one "
+              f"core each, batches of 128 runs of 2 s, {args.rounds} windows of 2 s; the "
+              "composition's steps a second over the default's)")
+        print(f"{'stages on':<24} {'median':>7}  {'windows':<}")
+        for combo, median, ratios in paired_composition_ratios(128, 2.0, args.rounds):
+            print(f"{' + '.join(combo):<24} {median:>7.3f}  "
+                  + " ".join(f"{r:.3f}" for r in ratios))
     if args.skip_references:
         return
     d = args.reference_duration
