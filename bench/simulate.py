@@ -62,16 +62,23 @@ STAGES = {"sensors": _set("sensors.", BUILTINS["noisy-helix"][1]["sensors"]), "r
           "wind": _set("wind.", BUILTINS["gusty-hover"][1]["wind"])}
 
 
+def _combinations():
+    """Every combination of :data:`STAGES` (the default's, none, first), each composition's
+    kernel compiled or loaded."""
+    import itertools
+
+    combos = [c for k in range(len(STAGES) + 1) for c in itertools.combinations(STAGES, k)]
+    for combo in combos:
+        simulate(load_scenario(SCENARIO, ["duration=0.1", *_overrides(combo)]), CONTROLLER)
+    return combos
+
+
 def composition_rates(n, duration, rounds=6):
     """``(stages on, best rate, best rate / default's best, rounds' ratios)`` of every
     composition of :data:`STAGES`: ``rounds`` rounds, each timing every composition once in
     turn, so that a round's ratio compares batches run within seconds of each other (the
     machine's speed drifts by tens of per cent over minutes)."""
-    import itertools
-
-    combos = [c for k in range(len(STAGES) + 1) for c in itertools.combinations(STAGES, k)]
-    for combo in combos:      # compile (or load) every kernel first
-        simulate(load_scenario(SCENARIO, ["duration=0.1", *_overrides(combo)]), CONTROLLER)
+    combos = _combinations()
     rates = {combo: [] for combo in combos}
     for _ in range(rounds):
         for combo in combos:
@@ -83,21 +90,19 @@ def composition_rates(n, duration, rounds=6):
 
 def paired_composition_ratios(runs, duration, windows=4, seconds=2.0):
     """``(stages on, median ratio, ratios)`` of every composition of :data:`STAGES` against the
-    default, measured *at the same time*: in each window two threads, one core each, simulate
-    batches of ``runs`` flights of ``duration`` s, one the default and one the composition, for
-    ``seconds``; a window's ratio is the composition's steps a second over the default's in it.
-    Both sides see the same state of the machine (whose speed drifts by tens of per cent from
-    one second to the next), which alternating rounds do not."""
-    import itertools
+    default (the default against itself first: the method's own scatter), measured *at the same
+    time*: in each window two threads, one core each, simulate batches of ``runs`` flights of
+    ``duration`` s, one the default and one the composition, for ``seconds``; a window's ratio
+    is the composition's steps a second over the default's in it. Both sides see the same state
+    of the machine (whose speed drifts by tens of per cent from one second to the next), which
+    alternating rounds do not."""
     import threading
 
     import numba
 
-    combos = [c for k in range(len(STAGES) + 1) for c in itertools.combinations(STAGES, k)]
+    combos = _combinations()
     batches = {c: [load_scenario(SCENARIO, [f"duration={duration}", *_overrides(c)])] * runs
                for c in combos}
-    for batch in batches.values():          # compile (or load) every kernel first
-        simulate(batch[:1], CONTROLLER, traces=False)
 
     def rate(batch, start, deadline, out):
         numba.set_num_threads(1)            # this thread's batches on one core
@@ -113,7 +118,7 @@ def paired_composition_ratios(runs, duration, windows=4, seconds=2.0):
         out.append(steps / seconds_spent if seconds_spent else float("nan"))
 
     out = []
-    for combo in combos[1:]:
+    for combo in combos:        # the default against itself first: the method's own scatter
         ratios = []
         for _ in range(windows):
             start, deadline, rates = threading.Barrier(3), [0.0], ([], [])
@@ -226,7 +231,7 @@ def main():
               "composition's steps a second over the default's)")
         print(f"{'stages on':<24} {'median':>7}  {'windows':<}")
         for combo, median, ratios in paired_composition_ratios(128, 2.0, args.rounds):
-            print(f"{' + '.join(combo):<24} {median:>7.3f}  "
+            print(f"{' + '.join(combo) or 'none (against itself)':<24} {median:>7.3f}  "
                   + " ".join(f"{r:.3f}" for r in ratios))
     if args.skip_references:
         return
