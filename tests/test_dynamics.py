@@ -86,7 +86,7 @@ def _block_steps(x0, u, dh, de, d0, veh, dt, n_lanes, n_steps):
     return out
 
 
-@pytest.mark.parametrize("n_lanes", [1, 5, 8])
+@pytest.mark.parametrize("n_lanes", [1, 3, 5, 8])   # the step of one, four, eight lanes
 def test_the_block_rk4_is_the_classical_rk4_of_the_model(n_lanes):
     """Reference: the textbook RK4 of :func:`rhs` (the paper's equations, libm's sin and cos)
     with the disturbances of t, t + dt/2 and t + dt, lanes with different vehicles and steps.
@@ -126,7 +126,8 @@ def test_the_block_is_vector_code():
     count, or a loop LLVM unrolled before vectorising, this IR had scalar ``double``
     operations (96 scalar copies, 32 divisions, a final update of 384 scalar additions), and
     the block took about twice as long (``bench/plant_lanes.py``). (The step of half the lanes,
-    for a single run, has loops of four that LLVM unrolls; some of it is scalar.)"""
+    for a batch's last runs, has loops of four that LLVM unrolls, some of it scalar; a single
+    run's step of one lane is scalar code.)"""
     w = np.zeros(_ROWS * LANES)
     for j in range(LANES):
         clear_lane(w, j)

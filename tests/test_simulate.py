@@ -322,10 +322,11 @@ def test_runs_with_and_without_a_precomputed_signal_give_the_same_bits(monkeypat
 @pytest.mark.parametrize("stages", ["default", "every stage"])
 def test_a_runs_numbers_do_not_depend_on_its_lane_or_its_neighbours(stages):
     """The kernels advance runs in lanes of a block (:mod:`ftcanalysis.model.block`), a lane
-    taking the next run when its run ends. A run alone (one lane), and the same run twelfth in a
-    batch of 20 whose others are shorter, longer, differently faulted and in part diverging (so
-    that it starts in a refilled lane, beside other lanes, in one of the two threads' slices):
-    the same bits in every trace column, metric, status and end time."""
+    taking the next run when its run ends. A run alone (one lane: the block's scalar step), and
+    the same run twelfth in a batch of 20 whose others are shorter, longer, differently faulted
+    and in part diverging (so that it starts in a refilled lane, beside other lanes, in one of
+    the two threads' slices): the same bits in every trace column, metric, status and end
+    time."""
     import sys
 
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench"))
