@@ -173,16 +173,16 @@ def rk4_block(w, n):
     and the disturbances of the ``d_``, ``dhalf_`` and ``dend_`` rows; ``k1_`` holds F(t, x)
     after.
 
-    The step computes every lane when more than half of them are busy, the first half when
-    ``n`` is at most half (a batch's last runs) and the first lane alone when ``n`` is one (a
+    The step computes every lane when more than half of them are busy, the first half when ``n``
+    is at most half (a batch's last runs) and the first lane alone when ``n`` is at most one (a
     single run), each with loops over a constant number of lanes, outermost, the rows inside:
     LLVM vectorises a loop over the lanes only when it knows its trip count (with the run-time
     count ``n``, at most eight, it ran the loops' scalar remainders) and only if it has not
     unrolled the loop first (numba leaves LLVM's SLP vectoriser off, so a loop unrolled first
     stays scalar code). An idle lane (:func:`clear_lane`) costs what a busy one does, which in
-    vector code is nothing more. Loops of four lanes are partly unrolled into scalar code, so
-    a single run's step of one lane is scalar code that does a quarter of the work (about 220
-    ns a step against 320 for four lanes and 446 for eight, one core of the AMD machine of
+    vector code is nothing more. Loops of four lanes are partly unrolled into scalar code, so a
+    single run's step of one lane is scalar code that does a quarter of the work (about 220 ns a
+    step against 320 for four lanes and 446 for eight, one core of the AMD machine of
     ``docs/performance.md``); every lane's arithmetic is the same in each, bit for bit.
     """
     if n > _L // 2:
