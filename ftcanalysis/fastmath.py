@@ -7,6 +7,7 @@ NDO-SMC's twelve observer tanh, :func:`sincos` for the angles of the plant's blo
 (:mod:`ftcanalysis.model.block`). Both are within one ulp of the correctly rounded result
 (``tests/test_fastmath.py``: mpmath at 40 digits; libm's are within one ulp too, so the two
 differ in some last bits). Called one value at a time they are slower than libm's.
+:func:`tanh_inplace` skips the ``exp`` side of its values when none needs it (the same bits).
 
 With the environment variable ``FTC_STRICT_MATH=1`` (read when the package is imported) every
 function here calls libm instead: the kernels then give the bits of libm's functions, and the
@@ -68,25 +69,44 @@ def _exp_0_40(y):
 
 
 @njit(inline="always")
+def _tanh_rational(a, z):
+    """Cephes' ``tanh(a)`` for ``0 <= a < 0.625``, ``z = a^2``."""
+    return a + a * z * (((_TANH_P[0] * z + _TANH_P[1]) * z + _TANH_P[2])
+                        / (((z + _TANH_Q[0]) * z + _TANH_Q[1]) * z + _TANH_Q[2]))
+
+
+@njit(inline="always")
 def _tanh(x):
     """``tanh(x)``, branch-free (both branches computed, one selected); NaN stays NaN."""
     a = min(abs(x), _T_ONE)
     a = a if a == a else x
-    z = a * a
-    small = a + a * z * (((_TANH_P[0] * z + _TANH_P[1]) * z + _TANH_P[2])
-                         / (((z + _TANH_Q[0]) * z + _TANH_Q[1]) * z + _TANH_Q[2]))
+    small = _tanh_rational(a, a * a)
     large = 1.0 - 2.0 / (_exp_0_40(2.0 * a) + 1.0)
     return np.copysign(small if a < _T_SMALL else large, x)
 
 
 @njit(inline="always")
 def tanh_inplace(a, start, n):
-    """``a[start:start + n] = tanh(a[start:start + n])`` (libm's under ``FTC_STRICT_MATH``)."""
+    """``a[start:start + n] = tanh(a[start:start + n])`` (libm's under ``FTC_STRICT_MATH``).
+
+    When every value is below 0.625 in magnitude (NDO-SMC's observers, most of the time) only
+    the rational side is computed, one vectorised loop; else both sides of every value, another
+    one. The same bits either way. The two loops' trip counts select which runs (a loop inside
+    a branch would count references to ``a`` in a kernel's time loop).
+    """
     if STRICT:
         for i in range(n):
             a[start + i] = np.tanh(a[start + i])
     else:
+        small = True
         for i in range(n):
+            small &= abs(a[start + i]) < _T_SMALL
+        n_small = n if small else 0
+        for i in range(n_small):
+            v = a[start + i]
+            m = abs(v)
+            a[start + i] = np.copysign(_tanh_rational(m, m * m), v)
+        for i in range(n - n_small):
             a[start + i] = _tanh(a[start + i])
 
 

@@ -54,6 +54,21 @@ def test_tanh_of_special_values():
     assert list(np.signbit(got[:2])) == [False, True]
 
 
+def test_tanh_gives_the_same_bits_whether_or_not_a_value_needs_its_exp_side():
+    """``tanh_inplace`` computes only the rational side when every value is below 0.625 in
+    magnitude, else both sides of every value: the small values' bits must not depend on which
+    loop ran (a run's numbers must not depend on its other observer channels)."""
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-0.625, 0.625, 4000)
+    x[:4] = [0.0, -0.0, np.nextafter(0.625, 0), -np.nextafter(0.625, 0)]
+    alone = _tanh_array(x)
+    for other in (0.625, -3.0, 1e3, np.inf, np.nan):
+        mixed = _tanh_array(np.append(x, other))
+        assert np.array_equal(mixed[:-1], alone), other
+        assert np.array_equal(mixed[-1:], _tanh_array(np.array([other, 0.7]))[:1],
+                              equal_nan=True), other
+
+
 def test_the_tanh_loop_is_vectorised():
     """LLVM turns the loop into vector instructions (the point of the module)."""
     _tanh_array(np.zeros(4))
