@@ -89,10 +89,11 @@ def _tanh(x):
 def tanh_inplace(a, start, n):
     """``a[start:start + n] = tanh(a[start:start + n])`` (libm's under ``FTC_STRICT_MATH``).
 
-    When every value is below 0.625 in magnitude (NDO-SMC's observers, most of the time) only
-    the rational side is computed, one vectorised loop; else both sides of every value, another
-    one. The same bits either way. The two loops' trip counts select which runs (a loop inside
-    a branch would count references to ``a`` in a kernel's time loop).
+    When every value is below 0.625 in magnitude (NDO-SMC's observers at every step of the
+    built-in scenarios' flights that stay up) only the rational side is computed, one vectorised
+    loop; else both sides of every value, another one. The same bits either way. The two
+    loops' trip counts select which runs (a loop inside a branch would count references to
+    ``a`` in a kernel's time loop).
     """
     if STRICT:
         for i in range(n):
