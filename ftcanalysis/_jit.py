@@ -18,7 +18,7 @@ from numba.core.registry import CPUDispatcher
 from . import _bundle
 from ._cache import cache_dir
 
-__all__ = ["njit", "cached_njit", "CacheWarning"]
+__all__ = ["njit", "cached_njit", "inlined", "CacheWarning"]
 
 
 class CacheWarning(UserWarning):
@@ -44,6 +44,27 @@ def njit(func=None, internal=False, **options):
         return dispatcher
 
     return decorate if func is None else decorate(func)
+
+
+#: numba options that leave a function's code as it is.
+_NEUTRAL = ("nopython", "nogil", "no_cpython_wrapper", "inline")
+
+
+def inlined(dispatcher):
+    """``dispatcher``'s function compiled into each of its compiled callers (numba's
+    ``inline="always"``), or ``dispatcher`` itself when its options are not the kernels'.
+
+    The kernels call the controller's step through this: a call of a compiled function passes
+    each array as its seven fields, most of them on the stack, and the code around the call
+    cannot be scheduled with the callee's. Inlined, the step's arithmetic is the same, operation
+    for operation. A step compiled with options of its own (``fastmath``, Python's error model,
+    bounds checks) is called as compiled, since inlined it would take the kernel's.
+    """
+    options = {k: v for k, v in dispatcher.targetoptions.items() if k != "nopython"}  # njit's
+    own = {k: v for k, v in options.items() if k not in _NEUTRAL and v is not None}
+    if own != {"error_model": "numpy"}:
+        return dispatcher
+    return numba.njit(**{**options, "inline": "always"})(dispatcher.py_func)
 
 
 class _CompiledOnly(CPUDispatcher):

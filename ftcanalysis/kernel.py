@@ -74,7 +74,7 @@ TRACE_BASE = (("t",) + STATE_NAMES + ("x_ref", "y_ref", "z_ref", "roll_cmd", "pi
               + tuple(f"U{i}" for i in range(1, 5)) + INPUT_NAMES
               + tuple(f"D_{c}" for c in CHANNELS) + tuple(f"Dhat_{c}" for c in CHANNELS)
               + tuple(f"s_{c}" for c in CHANNELS) + tuple(f"d_ext_{c}" for c in CHANNELS))
-_TEMPLATE_VERSION = "14"
+_TEMPLATE_VERSION = "15"
 #: The packed divergence limits of a run (``Scenario.divergence``): tilt (rad), position (m).
 LIMITS = Layout.of(DivergenceLimits)
 _S, _R, _SG = STATE.at, REFERENCE.at, SIGNAL.at
@@ -166,7 +166,7 @@ Do not edit: the file's name is the hash of what it was generated from.
 import numpy as np
 
 from ftcanalysis._borrow import row as row_of
-from ftcanalysis._jit import cached_njit
+from ftcanalysis._jit import cached_njit, inlined
 from ftcanalysis.controllers import get_controller
 from ftcanalysis.disturbances import evaluate
 from ftcanalysis.faults import apply_fault, rotor_chain
@@ -179,7 +179,7 @@ from ftcanalysis.model.block import (LANES, clear_lane, get_state, hold_inputs, 
 from ftcanalysis.model.dynamics import drift, plant_rhs
 from ftcanalysis.trajectory import reference
 
-control_step = get_controller({controller!r}).step
+control_step = inlined(get_controller({controller!r}).step)   # compiled into the loop
 N_STATES = {n_states}
 N_CSTATE = {n_cstate}
 N_OUT = {n_out}

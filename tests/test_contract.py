@@ -240,6 +240,32 @@ def test_control_rate_must_divide_the_integration_rate(capsys):
     assert len(err.strip().splitlines()) == 1
 
 
+def test_a_step_is_compiled_into_the_kernel_only_when_its_options_are_the_kernels():
+    """``ftcanalysis._jit.inlined``: a step compiled with the contract's ``njit`` is inlined
+    at numba's level (the same function, the same value in a compiled caller); one with
+    options of its own (fast-math, Python's error model, bounds checks) is called as it was
+    compiled, since inlined it would take the kernel's."""
+    import numba
+
+    from ftcanalysis._jit import inlined
+
+    def f(x):
+        return 1.0 / x + 0.1
+
+    plain = njit(f)
+    inline = inlined(plain)
+    assert inline.targetoptions["inline"] == "always" and inline.py_func is f
+
+    @numba.njit(error_model="numpy")
+    def caller(x):
+        return inline(x), plain(x)
+
+    assert caller(3.0)[0] == caller(3.0)[1] == f(3.0)
+    for own in (numba.njit(fastmath=True, error_model="numpy")(f), numba.njit(f),
+                numba.njit(error_model="numpy", boundscheck=True)(f)):
+        assert inlined(own) is own
+
+
 # --- the example plugin ----------------------------------------------------------------------
 
 def _compare_json(capsys, *args):

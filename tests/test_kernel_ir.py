@@ -11,8 +11,9 @@ The test compiles kernels with an empty cache in fresh interpreters (numba shows
 kernel loaded from its cache; two interpreters side by side, each with a cache of its own, each
 compiling some of the compositions, started as soon as the session has collected the test:
 ``conftest.py``'s ``early``), finds each one's time loop (the outermost natural loop around
-the call of the controller's step) and every function called from it, and counts the calls to
-``NRT_incref`` / ``NRT_decref`` in them.
+the call of the block's RK4 step, once a step; the controller's step is compiled into it) and
+every function called from it, and counts the calls to ``NRT_incref`` / ``NRT_decref`` in
+them.
 """
 
 import json
@@ -187,21 +188,24 @@ def test_no_reference_counting_in_the_time_loop_of_any_composition(early):
                       and not n.startswith("cfunc"))
         blocks = _blocks(functions[kernel])
         steps = {b for b, (text, _) in blocks.items()
-                 if re.search(r"call [^@\n]*@[^\s(]*step[^\s(]*\(", text)}
+                 if re.search(r"call [^@\n]*@[^\s(]*rk4_block[^\s(]*\(", text)}
         assert steps, label
-        # the outermost loop around the controller's step: the kernel's loop over the steps
-        # of its lanes, which holds the lanes' step (control, stages) and the block's RK4
+        # the outermost loop around the block's RK4 step: the kernel's loop over the steps of
+        # its lanes, which holds the lanes' step (control, stages) and the block's
         loop = max((body for body in _natural_loops(blocks).values() if steps <= body),
                    key=len)
         text = "\n".join(blocks[b][0] for b in loop)
         if _refcounts(text):
             counting.append((label, "the time loop"))
         called, work = set(), [text]
-        while work:                              # the controller's step, the stages' helpers
+        while work:                              # the block, the helpers not inlined
             new = set(re.findall(r"call [^@\n]*@([^\s(]+)\(", work.pop())) & set(functions)
             work.extend(functions[n] for n in new - called)
             called |= new
-        assert any("step" in n for n in called), (label, sorted(called))
+        assert any("rk4_block" in n for n in called), (label, sorted(called))
+        # the built-in controllers' steps are compiled into the loop (ftcanalysis._jit.inlined)
+        calls = [n for n in called if re.search(r"\d(?:pid|smc|ndo_smc)_step", n)]
+        assert calls == [], (label, calls)
         counting += [(label, re.sub(r"B\d+v\d+.*", "", name)) for name in sorted(called)
                      if _refcounts(functions[name])]
     assert counting == []
