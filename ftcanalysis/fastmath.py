@@ -7,7 +7,9 @@ NDO-SMC's twelve observer tanh, :func:`sincos` for the angles of the plant's blo
 (:mod:`ftcanalysis.model.block`). Both are within one ulp of the correctly rounded result
 (``tests/test_fastmath.py``: mpmath at 40 digits; libm's are within one ulp too, so the two
 differ in some last bits). Called one value at a time they are slower than libm's.
-:func:`tanh_inplace` skips the ``exp`` side of its values when none needs it (the same bits).
+:func:`tanh_inplace` skips the ``exp`` side of its values when none needs it, and the block
+takes :func:`sincos_unreduced` of angles below pi/4 (:func:`unreduced`), which skips the
+reduction by pi/2 and the quadrant's selection: the same bits either way.
 
 With the environment variable ``FTC_STRICT_MATH=1`` (read when the package is imported) every
 function here calls libm instead: the kernels then give the bits of libm's functions, and the
@@ -22,7 +24,7 @@ from numba.extending import intrinsic
 from ._cache import STRICT_MATH
 from ._jit import njit
 
-__all__ = ["STRICT", "tanh_inplace", "sincos"]
+__all__ = ["STRICT", "tanh_inplace", "sincos", "unreduced", "sincos_unreduced"]
 
 #: Whether libm's functions are used (``FTC_STRICT_MATH`` set to anything but ``""`` or ``"0"``).
 STRICT = STRICT_MATH
@@ -124,6 +126,20 @@ _COS = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.4801587289476
 
 
 @njit(inline="always")
+def _sincos_kernels(y, yy):
+    """fdlibm's ``__kernel_sin`` and ``__kernel_cos`` of ``y + yy``, ``|y| <= pi/4``."""
+    z = y * y
+    v = z * y
+    s = y - ((z * (0.5 * yy - v * (_SIN[1] + z * (_SIN[2] + z * (_SIN[3] + z * (
+        _SIN[4] + z * _SIN[5]))))) - yy) - v * _SIN[0])
+    hz = 0.5 * z
+    c1 = 1.0 - hz
+    c = c1 + (((1.0 - c1) - hz) + (z * z * (_COS[0] + z * (_COS[1] + z * (_COS[2] + z * (
+        _COS[3] + z * (_COS[4] + z * _COS[5]))))) - y * yy))
+    return s, c
+
+
+@njit(inline="always")
 def sincos(x):
     """``(sin x, cos x)`` (libm's under ``FTC_STRICT_MATH``), branch-free so that a loop of it
     over an array vectorises; within one ulp for ``|x| < 2^20 pi / 2`` (``tests/test_fastmath``),
@@ -137,15 +153,25 @@ def sincos(x):
     w = n * _PIO2_2T - ((t - r) - w)
     y = r - w
     yy = (r - y) - w
-    z = y * y
-    v = z * y
-    s = y - ((z * (0.5 * yy - v * (_SIN[1] + z * (_SIN[2] + z * (_SIN[3] + z * (
-        _SIN[4] + z * _SIN[5]))))) - yy) - v * _SIN[0])
-    hz = 0.5 * z
-    c1 = 1.0 - hz
-    c = c1 + (((1.0 - c1) - hz) + (z * z * (_COS[0] + z * (_COS[1] + z * (_COS[2] + z * (
-        _COS[3] + z * (_COS[4] + z * _COS[5]))))) - y * yy))
+    s, c = _sincos_kernels(y, yy)
     q = n - 4.0 * np.floor(n * 0.25)        # n mod 4
     odd = (q == 1.0) | (q == 3.0)
     sn, cs = (c if odd else s), (s if odd else c)
     return (-sn if q >= 2.0 else sn), (-cs if (q == 1.0) | (q == 2.0) else cs)
+
+
+@njit(inline="always")
+def unreduced(x):
+    """Whether :func:`sincos` reduces ``x`` by no multiple of pi/2 (``|x| < pi/4``, the
+    product rounded as ``sincos`` rounds it): then :func:`sincos_unreduced` gives its bits."""
+    return abs(x) * _INV_PIO2 < 0.5
+
+
+@njit(inline="always")
+def sincos_unreduced(x):
+    """:func:`sincos` of an ``x`` for which :func:`unreduced` holds, without the reduction and
+    the quadrant's selection, which then change nothing (``y = x``, ``yy = 0``): the same
+    bits. libm's under ``FTC_STRICT_MATH``."""
+    if STRICT:
+        return np.sin(x), np.cos(x)
+    return _sincos_kernels(x, 0.0)

@@ -113,6 +113,31 @@ def test_the_block_rk4_is_the_classical_rk4_of_the_model(n_lanes):
     assert np.abs(got - x).max() <= 1e-13 * np.abs(x).max()
 
 
+def test_a_lane_gets_the_same_bits_whatever_angles_its_neighbours_have():
+    """The block takes an angle's sines and cosines without the reduction by pi/2 when every
+    lane's value is below pi/4, else reduces that angle of every lane: a lane's bits must not
+    depend on which (``fastmath.sincos_unreduced`` gives ``sincos``' bits there). Eight lanes,
+    one with a yaw past pi/4 and one with a roll and pitch past it, against each lane alone,
+    and against the lanes all below pi/4 without those two."""
+    rng = np.random.default_rng(8)
+    x0 = 0.05 * rng.normal(size=(LANES, N_STATES))
+    x0[2, STATE_INDEX["yaw"]] = 2.0
+    x0[5, STATE_INDEX["roll"]], x0[5, STATE_INDEX["pitch"]] = -0.9, 1.2
+    veh = np.array([PAPER_VEHICLE.pack()] * LANES)
+    u = np.column_stack([veh[:, 0] * 9.81 * np.ones(LANES), 0.01 * rng.normal(size=(LANES, 3))])
+    d0, dh, de = (0.2 * rng.normal(size=(LANES, 6)) for _ in range(3))
+    dt = np.full(LANES, 1e-3)
+    together = _block_steps(x0, u, dh, de, d0, veh, dt, LANES, 50)
+    for j in range(LANES):
+        alone = _block_steps(x0[j:j + 1], u[j:j + 1], dh[j:j + 1], de[j:j + 1], d0[j:j + 1],
+                             veh[j:j + 1], dt[j:j + 1], 1, 50)
+        assert together[j].tobytes() == alone[0].tobytes(), j
+    small = [j for j in range(LANES) if j not in (2, 5)]
+    rest = _block_steps(x0[small], u[small], dh[small], de[small], d0[small], veh[small],
+                        dt[small], len(small), 50)
+    assert together[small].tobytes() == rest.tobytes()
+
+
 @njit
 def _full_block_step(w):
     """The block's step of every lane (``rk4_block`` for more than half of them)."""
@@ -137,6 +162,7 @@ def test_the_block_is_vector_code():
     assert min(vector.values()) > 100, vector
     # (the stage's weight, a scalar of a constant table indexed by the stage, is loaded once
     # and broadcast)
-    scalar = re.findall(r"= (?:fadd|fsub|fmul|fdiv) double |store double |"
-                        r"load double, ptr (?!%switch\.gep)", ir)
+    scalar = [line for line in ir.splitlines() if re.search(
+        r"= (?:fadd|fsub|fmul|fdiv) double |store double |load double, ptr (?!%switch\.gep)", line)
+        and not line.lstrip().startswith("%switch.load")]
     assert scalar == [], f"{len(scalar)} scalar operations, e.g. {scalar[:3]}"

@@ -13,7 +13,7 @@ from conftest import nice_command
 
 from ftcanalysis._jit import njit
 from ftcanalysis.controllers import controller_names
-from ftcanalysis.fastmath import STRICT, sincos, tanh_inplace
+from ftcanalysis.fastmath import STRICT, sincos, sincos_unreduced, tanh_inplace, unreduced
 from ftcanalysis.scenarios import builtin_names, load_scenario
 from ftcanalysis.simulator import composition_of, simulate
 
@@ -122,6 +122,34 @@ def test_the_sincos_loop_is_vectorised():
     _sincos_array(np.zeros(4))
     ir = _sincos_array.inspect_llvm(_sincos_array.signatures[0])
     assert " x double>" in ir
+
+
+@njit
+def _sincos_unreduced_array(x):
+    s, c, ok = np.empty_like(x), np.empty_like(x), np.empty(x.size, np.bool_)
+    for i in range(x.size):
+        s[i], c[i] = sincos_unreduced(x[i])
+        ok[i] = unreduced(x[i])
+    return s, c, ok
+
+
+def test_sincos_without_the_reduction_gives_its_bits_wherever_it_applies():
+    """The block (``model/block.py``) takes the sines and cosines of angles below pi/4 without
+    the reduction by pi/2: ``unreduced`` must hold exactly where ``sincos`` reduces by no
+    multiple of pi/2 (below pi/4 and up to the last double before it, none at or after it,
+    nor for inf or NaN), and there ``sincos_unreduced`` must give ``sincos``' bits."""
+    rng = np.random.default_rng(5)
+    quarter = np.pi / 4
+    edge = np.array([quarter, np.nextafter(quarter, 0), np.nextafter(quarter, 1),
+                     np.nextafter(np.nextafter(quarter, 0), 0)])
+    x = np.concatenate([np.exp(rng.uniform(np.log(1e-310), np.log(0.8), 20000)),
+                        edge, [0.0, 5e-324, 1.0, 3.0, np.inf, np.nan]])
+    x = np.concatenate([x, -x])
+    s, c, ok = _sincos_unreduced_array(x)
+    with np.errstate(invalid="ignore"):
+        assert np.array_equal(ok, np.abs(x) < quarter)
+    rs, rc = _sincos_array(x[ok])
+    assert s[ok].tobytes() == rs.tobytes() and c[ok].tobytes() == rc.tobytes()
 
 
 _STRICT_RUN = """

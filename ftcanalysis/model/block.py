@@ -12,11 +12,15 @@ of the four stages.
 The arithmetic is :func:`ftcanalysis.model.dynamics.plant_rhs` and the classical RK4, operation
 for operation; only ``sin`` and ``cos`` come from :func:`ftcanalysis.fastmath.sincos` (libm's
 under ``FTC_STRICT_MATH``, which therefore gives the bits of the kernels that ran one run at a
-time, before the blocks: ``bench/identical.py --strict-math``).
+time, before the blocks: ``bench/identical.py --strict-math``). Each stage takes them without
+the reduction by pi/2 (:func:`~ftcanalysis.fastmath.sincos_unreduced`, the same bits below
+pi/4) and reduces an angle only when one of its lanes' values needs it, so that a stage of
+small angles costs less (NDO-SMC's kernel about 1.1 times as fast, ``docs/performance.md``)
+and a lane's bits do not depend on its neighbours.
 """
 
 from .._jit import njit
-from ..fastmath import sincos
+from ..fastmath import sincos, sincos_unreduced, unreduced
 from ..layout import Layout
 from .dynamics import VEHICLE
 from .state import CHANNELS, N_STATES, STATE, STATE_NAMES
@@ -96,14 +100,40 @@ def put_disturbance(w, j, row, d):
 
 
 @njit(inline="always")
+def _unreduced_sincos(w, row, sin_row, cos_row, j):
+    """Lane ``j``'s sine and cosine of the angle of ``row`` without the reduction by pi/2 into
+    ``sin_row``, ``cos_row``; whether they are :func:`~ftcanalysis.fastmath.sincos`' bits."""
+    x = w[row * _L + j]
+    w[sin_row * _L + j], w[cos_row * _L + j] = sincos_unreduced(x)
+    return unreduced(x)
+
+
+@njit(inline="always")
+def _reduced_sincos(w, lanes, row, sin_row, cos_row):
+    """The sines and cosines of the angle of ``row`` of lanes ``0..lanes-1``, reduced."""
+    for j in range(lanes):
+        w[sin_row * _L + j], w[cos_row * _L + j] = sincos(w[row * _L + j])
+
+
+@njit(inline="always")
 def _rhs(w, lanes, src, dst, dist):
     """Slopes of lanes ``0..lanes-1`` at the state of the rows from ``src`` (``x_`` or
     ``xt_``) into the rows from ``dst``, with the disturbances of the rows from ``dist`` (the
     arithmetic of ``plant_rhs``)."""
-    for j in range(lanes):      # the sines and cosines of the three angles' rows
-        for a in range(3):
-            w[(_B.sin_roll + a) * _L + j], w[(_B.cos_roll + a) * _L + j] = sincos(
-                w[(src + _S.roll + a) * _L + j])
+    # the sines and cosines of the three angles' rows: without the reduction by pi/2 (the same
+    # bits when it changes nothing, as it does not for small angles), then with it for an angle
+    # any lane of which needs it
+    roll, pitch, yaw = True, True, True
+    for j in range(lanes):
+        roll &= _unreduced_sincos(w, src + _S.roll, _B.sin_roll, _B.cos_roll, j)
+        pitch &= _unreduced_sincos(w, src + _S.pitch, _B.sin_pitch, _B.cos_pitch, j)
+        yaw &= _unreduced_sincos(w, src + _S.yaw, _B.sin_yaw, _B.cos_yaw, j)
+    if not roll:
+        _reduced_sincos(w, lanes, src + _S.roll, _B.sin_roll, _B.cos_roll)
+    if not pitch:
+        _reduced_sincos(w, lanes, src + _S.pitch, _B.sin_pitch, _B.cos_pitch)
+    if not yaw:
+        _reduced_sincos(w, lanes, src + _S.yaw, _B.sin_yaw, _B.cos_yaw)
     for j in range(lanes):
         sph, cph = w[_B.sin_roll * _L + j], w[_B.cos_roll * _L + j]
         sth, cth = w[_B.sin_pitch * _L + j], w[_B.cos_pitch * _L + j]
