@@ -18,6 +18,7 @@ cache folders are other ones (:func:`ftcanalysis._cache.source_hash` includes th
 """
 
 import numpy as np
+from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
@@ -37,6 +38,18 @@ def _double_from_bits(typingctx, bits):
         return builder.bitcast(args[0], context.get_value_type(types.float64))
 
     return types.float64(types.int64), codegen
+
+
+@intrinsic
+def _opaque(typingctx, n):
+    """``n`` (an int64), hidden from LLVM's optimiser (an empty inline assembly statement that
+    returns its operand), so that a loop of a constant count that LLVM would unroll fully into
+    scalar code before its loop vectoriser runs stays a loop, which it vectorises."""
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.IntType(64), [ir.IntType(64)])
+        return builder.asm(fnty, "", "=r,0", [args[0]], side_effect=False)
+
+    return types.int64(types.int64), codegen
 
 
 # exp(y) for 0 <= y <= 40 as fdlibm's __ieee754_exp computes it without its branches:
@@ -95,7 +108,8 @@ def tanh_inplace(a, start, n):
     built-in scenarios' flights that stay up) only the rational side is computed, one vectorised
     loop; else both sides of every value, another one. The same bits either way. The two
     loops' trip counts select which runs (a loop inside a branch would count references to
-    ``a`` in a kernel's time loop).
+    ``a`` in a kernel's time loop), hidden from LLVM: with NDO-SMC's constant ``n`` of 12 it
+    unrolled the rational loop into twelve scalar copies before it could vectorise it.
     """
     if STRICT:
         for i in range(n):
@@ -104,7 +118,7 @@ def tanh_inplace(a, start, n):
         small = True
         for i in range(n):
             small &= abs(a[start + i]) < _T_SMALL
-        n_small = n if small else 0
+        n_small = _opaque(n if small else 0)    # else the loop of 12 was 12 scalar copies
         for i in range(n_small):
             v = a[start + i]
             m = abs(v)

@@ -3,6 +3,7 @@ with them against the kernels with libm's (``FTC_STRICT_MATH=1``, the strict ker
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -74,6 +75,26 @@ def test_the_tanh_loop_is_vectorised():
     _tanh_array(np.zeros(4))
     ir = _tanh_array.inspect_llvm(_tanh_array.signatures[0])
     assert " x double>" in ir
+
+
+@njit
+def _observer_tanh(x):
+    tanh_inplace(x, 0, 12)      # NDO-SMC's call: a count LLVM knows when it compiles the loops
+
+
+def test_the_tanh_loops_of_a_constant_count_are_vectorised_too():
+    """With NDO-SMC's constant count of twelve, LLVM unrolled the rational loop into twelve
+    scalar copies before its vectoriser ran (twelve scalar divisions, about 6 % of NDO-SMC's
+    kernel); the trip counts are hidden from it, so both loops are vector loops (a scalar
+    remainder loop of each may stay, one division each for the rational side and three for
+    the full one)."""
+    if STRICT:
+        pytest.skip("libm's tanh under FTC_STRICT_MATH")
+    _observer_tanh(np.zeros(12))
+    ir = _observer_tanh.inspect_llvm(_observer_tanh.signatures[0])
+    vector = re.findall(r"= fdiv <4 x double>", ir)
+    scalar = re.findall(r"= fdiv double", ir)
+    assert len(vector) >= 2 and len(scalar) <= 4, (len(vector), len(scalar))
 
 
 @njit
