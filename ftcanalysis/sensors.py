@@ -117,8 +117,11 @@ def measure(x, sp, hist, n, y, g):
         base = k * _SLOT
         i = int(sp[base + _SL.state])
         delay = int(sp[base + _SL.delay])
-        past = n - delay if n >= delay else 0
-        y[i] = hist[past % rows, i] + sp[base + _SL.bias]
+        # the row of instant n - delay (0 before it): (n - delay) % rows without a division
+        # a state (every delay is below rows)
+        past = row - delay if row >= delay else row - delay + rows
+        past = past if n >= delay else 0
+        y[i] = hist[past, i] + sp[base + _SL.bias]
         if sp[base + _SL.noise] > 0.0:
             y[i] += sp[base + _SL.noise] * normal(g)
 
