@@ -100,40 +100,27 @@ def put_disturbance(w, j, row, d):
 
 
 @njit(inline="always")
-def _unreduced_sincos(w, row, sin_row, cos_row, j):
-    """Lane ``j``'s sine and cosine of the angle of ``row`` without the reduction by pi/2 into
-    ``sin_row``, ``cos_row``; whether they are :func:`~ftcanalysis.fastmath.sincos`' bits."""
-    x = w[row * _L + j]
-    w[sin_row * _L + j], w[cos_row * _L + j] = sincos_unreduced(x)
-    return unreduced(x)
-
-
-@njit(inline="always")
-def _reduced_sincos(w, lanes, row, sin_row, cos_row):
-    """The sines and cosines of the angle of ``row`` of lanes ``0..lanes-1``, reduced."""
-    for j in range(lanes):
-        w[sin_row * _L + j], w[cos_row * _L + j] = sincos(w[row * _L + j])
-
-
-@njit(inline="always")
 def _rhs(w, lanes, src, dst, dist):
     """Slopes of lanes ``0..lanes-1`` at the state of the rows from ``src`` (``x_`` or
     ``xt_``) into the rows from ``dst``, with the disturbances of the rows from ``dist`` (the
     arithmetic of ``plant_rhs``)."""
-    # the sines and cosines of the three angles' rows: without the reduction by pi/2 (the same
-    # bits when it changes nothing, as it does not for small angles), then with it for an angle
-    # any lane of which needs it
+    # the sines and cosines of the three angles' rows without the reduction by pi/2 (the same
+    # bits when it changes nothing, as for small angles), then reduced for an angle of which
+    # a lane needs it; one inlined copy of each (each copy of sincos took seconds to compile)
     roll, pitch, yaw = True, True, True
     for j in range(lanes):
-        roll &= _unreduced_sincos(w, src + _S.roll, _B.sin_roll, _B.cos_roll, j)
-        pitch &= _unreduced_sincos(w, src + _S.pitch, _B.sin_pitch, _B.cos_pitch, j)
-        yaw &= _unreduced_sincos(w, src + _S.yaw, _B.sin_yaw, _B.cos_yaw, j)
-    if not roll:
-        _reduced_sincos(w, lanes, src + _S.roll, _B.sin_roll, _B.cos_roll)
-    if not pitch:
-        _reduced_sincos(w, lanes, src + _S.pitch, _B.sin_pitch, _B.cos_pitch)
-    if not yaw:
-        _reduced_sincos(w, lanes, src + _S.yaw, _B.sin_yaw, _B.cos_yaw)
+        for a in range(3):
+            x = w[(src + _S.roll + a) * _L + j]
+            w[(_B.sin_roll + a) * _L + j], w[(_B.cos_roll + a) * _L + j] = sincos_unreduced(x)
+            small = unreduced(x)
+            roll &= small | (a != 0)
+            pitch &= small | (a != 1)
+            yaw &= small | (a != 2)
+    for a in range(3):
+        if not (roll if a == 0 else (pitch if a == 1 else yaw)):
+            for j in range(lanes):
+                w[(_B.sin_roll + a) * _L + j], w[(_B.cos_roll + a) * _L + j] = sincos(
+                    w[(src + _S.roll + a) * _L + j])
     for j in range(lanes):
         sph, cph = w[_B.sin_roll * _L + j], w[_B.cos_roll * _L + j]
         sth, cth = w[_B.sin_pitch * _L + j], w[_B.cos_pitch * _L + j]
