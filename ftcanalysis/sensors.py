@@ -117,8 +117,8 @@ def measure(x, sp, hist, n, y, g):
         base = k * _SLOT
         i = int(sp[base + _SL.state])
         delay = int(sp[base + _SL.delay])
-        # the row of instant n - delay (0 before it): (n - delay) % rows without a division
-        # a state (every delay is below rows)
+        # the row of instant n - delay (row 0 before it): (n - delay) % rows without an integer
+        # division per measured state (every delay is below rows)
         past = row - delay if row >= delay else row - delay + rows
         past = past if n >= delay else 0
         y[i] = hist[past, i] + sp[base + _SL.bias]
