@@ -156,9 +156,9 @@ def _sincos_unreduced_array(x):
 
 def test_sincos_without_the_reduction_gives_its_bits_wherever_it_applies():
     """The block (``model/block.py``) takes the sines and cosines of angles below pi/4 without
-    the reduction by pi/2: ``unreduced`` must hold exactly where ``sincos`` reduces by no
-    multiple of pi/2 (below pi/4 and up to the last double before it, none at or after it,
-    nor for inf or NaN), and there ``sincos_unreduced`` must give ``sincos``' bits."""
+    the reduction by pi/2: ``unreduced`` must hold below pi/4, up to the last double before
+    it, and not at or after it, nor for inf or NaN (where ``sincos`` may reduce by a multiple
+    of pi/2), and where it holds ``sincos_unreduced`` must give ``sincos``' bits."""
     rng = np.random.default_rng(5)
     quarter = np.pi / 4
     edge = np.array([quarter, np.nextafter(quarter, 0), np.nextafter(quarter, 1),
