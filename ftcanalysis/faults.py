@@ -170,7 +170,9 @@ def apply_rotor_faults(t, fp, T):
 _V = Layout.of(VehicleParams).at
 
 
-@njit(internal=True)
+# compiled into the kernel: as a call (numba 0.68.1, LLVM on a Zen 5 CPU) it counted the
+# references to four of its arrays at every step (tests/test_kernel_ir.py)
+@njit(internal=True, inline="always")
 def rotor_chain(t, U, veh, fp, beta, first, Tc, Tr, Ud):
     """The rotors between the commanded and the delivered virtual inputs, one step.
 

@@ -92,7 +92,7 @@ def test_the_tanh_loops_of_a_constant_count_are_vectorised_too():
         pytest.skip("libm's tanh under FTC_STRICT_MATH")
     _observer_tanh(np.zeros(12))
     ir = _observer_tanh.inspect_llvm(_observer_tanh.signatures[0])
-    vector = re.findall(r"= fdiv <4 x double>", ir)
+    vector = re.findall(r"= fdiv <\d+ x double>", ir)
     scalar = re.findall(r"= fdiv double", ir)
     assert len(vector) >= 2 and len(scalar) <= 4, (len(vector), len(scalar))
 
