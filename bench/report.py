@@ -12,6 +12,7 @@ import os
 import tempfile
 import time
 
+from ftcanalysis.controllers import controller_names
 from ftcanalysis.report import DEFAULT_SCENARIOS, render_report, run_study
 from ftcanalysis.scenarios import load_scenario
 from ftcanalysis.simulator import simulate
@@ -22,7 +23,9 @@ def main():
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     scenarios = [load_scenario(n) for n in DEFAULT_SCENARIOS]
-    simulate(load_scenario("paper-nominal", ["duration=0.1"]), "pid")   # load the kernel
+    short = [load_scenario(n, ["duration=0.1"]) for n in DEFAULT_SCENARIOS]
+    for name in controller_names():                 # load (or compile) every kernel it runs
+        simulate(short, name)
     t0 = time.perf_counter()
     study = run_study(scenarios, use_cache=False)
     out = args.out or tempfile.mkdtemp(prefix="ftc-report-bench-")

@@ -47,7 +47,7 @@ def njit(func=None, internal=False, **options):
 
 
 #: numba options that leave a function's code as it is.
-_NEUTRAL = ("nopython", "nogil", "no_cpython_wrapper", "inline")
+_NEUTRAL = ("nogil", "no_cpython_wrapper", "inline")
 
 
 def inlined(dispatcher):

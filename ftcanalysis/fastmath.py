@@ -177,7 +177,10 @@ def sincos(x):
 @njit(inline="always")
 def unreduced(x):
     """Whether :func:`sincos` reduces ``x`` by no multiple of pi/2 (``|x| < pi/4``, the
-    product rounded as ``sincos`` rounds it): then :func:`sincos_unreduced` gives its bits."""
+    product rounded as ``sincos`` rounds it): then :func:`sincos_unreduced` gives its bits.
+    Always under ``FTC_STRICT_MATH``, where both are libm's."""
+    if STRICT:
+        return True
     return abs(x) * _INV_PIO2 < 0.5
 
 

@@ -106,7 +106,9 @@ def _rhs(w, lanes, src, dst, dist):
     arithmetic of ``plant_rhs``)."""
     # the sines and cosines of the three angles' rows without the reduction by pi/2 (the same
     # bits when it changes nothing, as for small angles), then reduced for an angle of which
-    # a lane needs it; one inlined copy of each (each copy of sincos took seconds to compile)
+    # a lane needs it; one inlined copy of each (each copy of sincos took seconds to compile).
+    # Three flags, each and-ed with `small | (a != k)`, not one bit mask: with the mask LLVM
+    # left the loop scalar (tests/test_dynamics.py counts its vector operations)
     roll, pitch, yaw = True, True, True
     for j in range(lanes):
         for a in range(3):
