@@ -85,10 +85,11 @@ def test_builtins_are_registered_components_with_their_own_layouts():
         assert set(REQUIRED_OUTPUTS) <= set(cls.outputs.names)
         sizes[name] = (cls.state.size, cls.work.size, cls.layout().size)
     # no run carries another controller's state or gains: PID has integrators and no observer,
-    # SMC neither, NDO-SMC the observer's 12 states, its 18 work slots (the twelve tanh
-    # arguments and the six drifts) and 6 gain quotients after its 24 gains; both sliding-mode
-    # laws carry the drift's 9 vehicle quotients after their gains (13 and 24)
-    assert sizes == {"pid": (11, 0, 10), "smc": (5, 0, 22), "ndo-smc": (17, 18, 39)}
+    # SMC neither, NDO-SMC the observer's 12 states, its 22 work slots (the twelve tanh
+    # arguments, four zeros after them and the six drifts) and 6 gain quotients after its 24
+    # gains; both sliding-mode laws carry the drift's 9 vehicle quotients after their gains (13
+    # and 24)
+    assert sizes == {"pid": (11, 0, 10), "smc": (5, 0, 22), "ndo-smc": (17, 22, 39)}
     assert "Dhat_x" in get_controller("ndo-smc").outputs
     assert "Dhat_x" not in get_controller("smc").outputs
     assert "s_x" not in get_controller("pid").outputs

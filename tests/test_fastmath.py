@@ -14,6 +14,7 @@ from conftest import nice_command
 
 from ftcanalysis._jit import njit
 from ftcanalysis.controllers import controller_names
+from ftcanalysis.controllers.smc import _TANH_SLOTS
 from ftcanalysis.fastmath import STRICT, sincos, sincos_unreduced, tanh_inplace, unreduced
 from ftcanalysis.scenarios import builtin_names, load_scenario
 from ftcanalysis.simulator import composition_of, simulate
@@ -79,18 +80,18 @@ def test_the_tanh_loop_is_vectorised():
 
 @njit
 def _observer_tanh(x):
-    tanh_inplace(x, 0, 12)      # NDO-SMC's call: a count LLVM knows when it compiles the loops
+    tanh_inplace(x, 0, _TANH_SLOTS)     # NDO-SMC's call: a count LLVM knows when it compiles
 
 
 def test_the_tanh_loops_of_a_constant_count_are_vectorised_too():
-    """With NDO-SMC's constant count of twelve, LLVM unrolled the rational loop into twelve
-    scalar copies before its vectoriser ran (twelve scalar divisions, about 6 % of NDO-SMC's
-    kernel); the trip counts are hidden from it, so both loops are vector loops (a scalar
+    """With NDO-SMC's constant count (twelve then, now sixteen), LLVM unrolled the rational loop
+    into twelve scalar copies before its vectoriser ran (twelve scalar divisions, about 6 % of
+    NDO-SMC's kernel); the trip counts are hidden from it, so both loops are vector loops (a scalar
     remainder loop of each may stay, one division each for the rational side and three for
     the full one)."""
     if STRICT:
         pytest.skip("libm's tanh under FTC_STRICT_MATH")
-    _observer_tanh(np.zeros(12))
+    _observer_tanh(np.zeros(_TANH_SLOTS))
     ir = _observer_tanh.inspect_llvm(_observer_tanh.signatures[0])
     vector = re.findall(r"= fdiv <\d+ x double>", ir)
     scalar = re.findall(r"= fdiv double", ir)

@@ -102,10 +102,17 @@ def _power(x, p, root):
 _SMC_STATE = FILTER_STATE
 _NDO_STATE = FILTER_STATE + Layout([f"xhat_{c}" for c in CHANNELS]
                                    + [f"Dhat_{c}" for c in CHANNELS])
-#: NDO-SMC's work slots (after its state): the observer's two tanh arguments (then values) and
-#: the drift ``f`` of each channel, so that the twelve tanh are one vectorised loop.
+#: The observers' tanh slots: their twelve arguments, then zeros up to 16, a multiple of the
+#: eight values a step of the vectorised loop takes with 512-bit vectors (with twelve the last
+#: four were a scalar remainder loop; NDO-SMC's throughput 1.02-1.06 times as high there, and
+#: 0.98-1.02 compiled for 256-bit vectors, which take four: docs/performance.md).
+_TANH_SLOTS = 16
+#: NDO-SMC's work slots (after its state): the observer's two tanh arguments (then values), the
+#: zeros after them and the drift ``f`` of each channel, so that the tanh are one vectorised loop.
 _NDO_WORK = Layout([f"tanh_innovation_{c}" for c in CHANNELS]
-                   + [f"tanh_estimate_{c}" for c in CHANNELS] + [f"drift_{c}" for c in CHANNELS])
+                   + [f"tanh_estimate_{c}" for c in CHANNELS]
+                   + [f"tanh_zero_{k}" for k in range(_TANH_SLOTS - 2 * len(CHANNELS))]
+                   + [f"drift_{c}" for c in CHANNELS])
 #: The quotients of the vehicle's parameters in the drift ``f`` of each channel
 #: (:func:`ftcanalysis.model.dynamics.drift_terms`), packed after the cascade's gains so that
 #: the step does not divide them at every control instant (the same bits: Python divides in
@@ -197,13 +204,14 @@ def _drift(y, p, at, g):
 @njit(inline="always")
 def _observer_tanh(y, cs, p):
     """The observers' twelve tanh (:func:`tanh_inplace`) of ``w1 / R (v - xhat)`` and ``w2 / R
-    Dhat``, into the work slots. They need only the state at the start of the step, so the step
-    computes them first: their latency then overlaps the sliding-mode laws."""
+    Dhat``, into the work slots (with the zeros after them, :data:`_TANH_SLOTS`). They need
+    only the state at the start of the step, so the step computes them first: their latency
+    then overlaps the sliding-mode laws."""
     for i in range(6):
         q = _P.observer_position_w1_over_R if i < 3 else _P.observer_attitude_w1_over_R
         cs[_Z.tanh_innovation_x + i] = p[q] * (y[_S.vx + i] - cs[_Z.xhat_x + i])
         cs[_Z.tanh_estimate_x + i] = p[q + 1] * cs[_Z.Dhat_x + i]
-    tanh_inplace(cs, _Z.tanh_innovation_x, 12)
+    tanh_inplace(cs, _Z.tanh_innovation_x, _TANH_SLOTS)
 
 
 @njit(inline="always")
