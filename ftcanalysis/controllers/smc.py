@@ -104,8 +104,9 @@ _NDO_STATE = FILTER_STATE + Layout([f"xhat_{c}" for c in CHANNELS]
                                    + [f"Dhat_{c}" for c in CHANNELS])
 #: The observers' tanh slots: their twelve arguments, then zeros up to 16, a multiple of the
 #: eight values a step of the vectorised loop takes with 512-bit vectors (with twelve the last
-#: four were a scalar remainder loop; NDO-SMC's throughput 1.02-1.06 times as high there, and
-#: 0.99-1.02 compiled for 256-bit vectors, which take four: docs/performance.md).
+#: four were a scalar remainder loop; NDO-SMC's throughput 1.02-1.06 times as high there with
+#: both kernels at the same time, 1.00 alternating, and 0.99-1.02 compiled for 256-bit
+#: vectors, which take four: docs/performance.md).
 _TANH_SLOTS = 16
 #: NDO-SMC's work slots (after its state): the observer's two tanh arguments (then values), the
 #: zeros after them and the drift ``f`` of each channel, so that the tanh are one vectorised loop.
